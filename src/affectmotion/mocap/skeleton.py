@@ -1,0 +1,262 @@
+"""Skeletons and BVH-style motions: joints, parents, offsets, channel orders, forward kinematics.
+
+Conventions (the ones Blender and three.js use when they import BVH):
+
+- joints are stored in file order, so ``parents[j] < j`` and the root is joint 0;
+- a joint's rotation channels are intrinsic Euler angles in the order they are listed
+  (``Zrotation Xrotation Yrotation`` -> ``R = Rz @ Rx @ Ry``), in degrees;
+- a joint with position channels takes its local translation from them (the OFFSET is then only
+  the rest pose); a joint without them is translated by its OFFSET;
+- the world position of joint j is ``pos[parent] + R_world[parent] @ t_local[j]`` and its world
+  rotation is ``R_world[parent] @ R_local[j]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from affectmotion.errors import MocapFormatError
+
+POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
+ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
+VALID_CHANNELS = POSITION_CHANNELS + ROTATION_CHANNELS
+
+
+@dataclass
+class Skeleton:
+    """A joint hierarchy with per-joint channel lists.
+
+    Attributes:
+        names: joint names, in file order (parents before children).
+        parents: ``(J,)`` parent index of each joint, ``-1`` for the root.
+        offsets: ``(J, 3)`` rest offset of each joint from its parent.
+        channels: per joint, the tuple of channel names as written in the file.
+        end_parents: ``(E,)`` joint index that each End Site hangs from.
+        end_offsets: ``(E, 3)`` offset of each End Site from its joint.
+    """
+
+    names: list[str]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: list[tuple[str, ...]]
+    end_parents: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    end_offsets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    def __post_init__(self) -> None:
+        self.parents = np.asarray(self.parents, dtype=np.int64)
+        self.offsets = np.asarray(self.offsets, dtype=np.float64).reshape(-1, 3)
+        self.end_parents = np.asarray(self.end_parents, dtype=np.int64).reshape(-1)
+        self.end_offsets = np.asarray(self.end_offsets, dtype=np.float64).reshape(-1, 3)
+        self.channels = [tuple(c) for c in self.channels]
+        n = len(self.names)
+        if not (len(self.parents) == len(self.offsets) == len(self.channels) == n):
+            raise ValueError("names, parents, offsets and channels must have one entry per joint")
+        if n == 0:
+            raise ValueError("a skeleton needs at least one joint")
+        if len(set(self.names)) != n:
+            dup = sorted({x for x in self.names if self.names.count(x) > 1})
+            raise ValueError(f"duplicate joint names: {', '.join(dup)}")
+        for j, p in enumerate(self.parents):
+            if j == 0 and p != -1:
+                raise ValueError("joint 0 must be the root (parent -1)")
+            if j > 0 and not 0 <= p < j:
+                raise ValueError(f"joint {self.names[j]!r}: parent must come before the joint")
+        for j, chans in enumerate(self.channels):
+            bad = [c for c in chans if c not in VALID_CHANNELS]
+            if bad or len(set(chans)) != len(chans):
+                raise ValueError(f"joint {self.names[j]!r}: bad channel list {chans}")
+
+    # -- channel bookkeeping -------------------------------------------------------------------
+    @property
+    def n_joints(self) -> int:
+        return len(self.names)
+
+    @property
+    def n_channels(self) -> int:
+        return sum(len(c) for c in self.channels)
+
+    def channel_names(self) -> list[str]:
+        """Flat ``Joint.Channel`` names in file column order."""
+        return [f"{n}.{c}" for n, chans in zip(self.names, self.channels, strict=True) for c in chans]
+
+    def channel_start(self) -> np.ndarray:
+        """``(J,)`` first column of each joint's channels."""
+        sizes = np.array([len(c) for c in self.channels], dtype=np.int64)
+        return np.concatenate([[0], np.cumsum(sizes)[:-1]])
+
+    def rotation_order(self, joint: int) -> str:
+        """Intrinsic Euler order of a joint's rotation channels, e.g. ``'ZXY'`` ('' if none)."""
+        return "".join(c[0] for c in self.channels[joint] if c in ROTATION_CHANNELS)
+
+    def rotation_columns(self, joint: int) -> list[int]:
+        start = int(self.channel_start()[joint])
+        return [start + i for i, c in enumerate(self.channels[joint]) if c in ROTATION_CHANNELS]
+
+    def position_columns(self, joint: int) -> list[int]:
+        """Columns of X, Y, Z position channels, in X, Y, Z order (empty if the joint has none)."""
+        start = int(self.channel_start()[joint])
+        chans = self.channels[joint]
+        if not any(c in POSITION_CHANNELS for c in chans):
+            return []
+        return [start + chans.index(c) for c in POSITION_CHANNELS]
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no joint named {name!r}") from None
+
+    def children(self, joint: int) -> list[int]:
+        return [int(c) for c in np.flatnonzero(self.parents == joint)]
+
+    def bone_lengths(self) -> np.ndarray:
+        """``(J,)`` rest length of each joint's bone to its parent (0 for the root)."""
+        lengths = np.linalg.norm(self.offsets, axis=1)
+        lengths[0] = 0.0
+        return lengths
+
+    # -- kinematics ----------------------------------------------------------------------------
+    def local_rotations(self, values: np.ndarray) -> np.ndarray:
+        """``(F, J, 3, 3)`` local rotation matrices from a ``(F, C)`` channel array (degrees)."""
+        values = np.asarray(values, dtype=np.float64)
+        n_frames = values.shape[0]
+        out = np.broadcast_to(np.eye(3), (n_frames, self.n_joints, 3, 3)).copy()
+        for j in range(self.n_joints):
+            order = self.rotation_order(j)
+            if order:
+                angles = values[:, self.rotation_columns(j)]
+                out[:, j] = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+        return out
+
+    def local_translations(self, values: np.ndarray) -> np.ndarray:
+        """``(F, J, 3)`` local translations: position channels where present, else the offset."""
+        values = np.asarray(values, dtype=np.float64)
+        out = np.broadcast_to(self.offsets, (values.shape[0], self.n_joints, 3)).copy()
+        for j in range(self.n_joints):
+            cols = self.position_columns(j)
+            if cols:
+                out[:, j] = values[:, cols]
+        return out
+
+    def forward_kinematics(
+        self, values: np.ndarray, include_end_sites: bool = False
+    ) -> np.ndarray:
+        """World joint positions ``(F, J, 3)`` (``(F, J + E, 3)`` with end sites appended)."""
+        rot_world, pos = self.world_transforms(values)
+        if not include_end_sites or len(self.end_parents) == 0:
+            return pos
+        ends = pos[:, self.end_parents] + np.einsum(
+            "fejk,ek->fej", rot_world[:, self.end_parents], self.end_offsets
+        )
+        return np.concatenate([pos, ends], axis=1)
+
+    def world_transforms(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations ``(F, J, 3, 3)`` and positions ``(F, J, 3)`` of every joint."""
+        values = np.asarray(values, dtype=np.float64)
+        if values.ndim != 2 or values.shape[1] != self.n_channels:
+            raise ValueError(
+                f"expected a (frames, {self.n_channels}) channel array, got {values.shape}"
+            )
+        rot_local = self.local_rotations(values)
+        trans_local = self.local_translations(values)
+        rot_world = np.empty_like(rot_local)
+        pos = np.empty_like(trans_local)
+        for j, p in enumerate(self.parents):
+            if p < 0:
+                rot_world[:, j] = rot_local[:, j]
+                pos[:, j] = trans_local[:, j]
+            else:
+                rot_world[:, j] = rot_world[:, p] @ rot_local[:, j]
+                pos[:, j] = pos[:, p] + np.einsum("fij,fj->fi", rot_world[:, p], trans_local[:, j])
+        return rot_world, pos
+
+    def point_names(self, include_end_sites: bool = False) -> list[str]:
+        names = list(self.names)
+        if include_end_sites:
+            names += [f"{self.names[p]}_end" for p in self.end_parents]
+        return names
+
+    def point_parents(self, include_end_sites: bool = False) -> np.ndarray:
+        """Parent of each point of :meth:`forward_kinematics` output (end sites included)."""
+        if not include_end_sites:
+            return self.parents.copy()
+        return np.concatenate([self.parents, self.end_parents])
+
+    def same_structure(self, other: Skeleton) -> bool:
+        return self.names == other.names and self.channels == other.channels and np.array_equal(
+            self.parents, other.parents
+        )
+
+    # -- serialisation (checkpoints hold no pickles) -------------------------------------------
+    def to_dict(self) -> dict:
+        return {
+            "names": list(self.names),
+            "parents": self.parents.tolist(),
+            "offsets": self.offsets.tolist(),
+            "channels": [list(c) for c in self.channels],
+            "end_parents": self.end_parents.tolist(),
+            "end_offsets": self.end_offsets.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Skeleton:
+        return cls(
+            names=list(d["names"]),
+            parents=np.asarray(d["parents"]),
+            offsets=np.asarray(d["offsets"]),
+            channels=[tuple(c) for c in d["channels"]],
+            end_parents=np.asarray(d.get("end_parents", []), dtype=np.int64),
+            end_offsets=np.asarray(d.get("end_offsets", np.zeros((0, 3)))),
+        )
+
+
+@dataclass
+class Motion:
+    """A BVH-style motion: a skeleton and a ``(frames, channels)`` array of channel values.
+
+    Rotation channels are in degrees, positions in the file's units (Bandai: cm).
+    """
+
+    skeleton: Skeleton
+    values: np.ndarray
+    fps: float
+    name: str = ""
+    source: Path | None = None
+
+    def __post_init__(self) -> None:
+        self.values = np.asarray(self.values, dtype=np.float64)
+        if self.values.ndim != 2 or self.values.shape[1] != self.skeleton.n_channels:
+            raise ValueError(
+                f"motion {self.name!r}: values must be (frames, {self.skeleton.n_channels}), "
+                f"got {self.values.shape}"
+            )
+        if not np.isfinite(self.fps) or self.fps <= 0:
+            raise ValueError(f"motion {self.name!r}: fps must be positive, got {self.fps}")
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.values.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return self.n_frames / self.fps
+
+    def positions(self, include_end_sites: bool = False) -> np.ndarray:
+        """World joint positions ``(F, J[+E], 3)`` by forward kinematics."""
+        return self.skeleton.forward_kinematics(self.values, include_end_sites)
+
+    def slice(self, start: int, stop: int) -> Motion:
+        return Motion(self.skeleton, self.values[start:stop].copy(), self.fps, self.name, self.source)
+
+
+def check_finite(values: np.ndarray, path: str | Path | None, first_line: int | None) -> None:
+    """Raise :class:`MocapFormatError` naming the first row with a NaN or infinity."""
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        line = None if first_line is None else first_line + row
+        raise MocapFormatError(path, f"non-finite value (NaN or inf) in frame {row}", line)
