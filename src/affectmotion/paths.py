@@ -1,4 +1,7 @@
-"""Where the shared mocap data lives: ``--data`` if given, else ``AFFECTMOTION_DATA``, else ``../shared/data``."""
+"""Where the shared mocap data lives.
+
+``--data`` if given, else ``$AFFECTMOTION_DATA``, else ``../shared/data``.
+"""
 
 from __future__ import annotations
 

@@ -1,9 +1,9 @@
 """BVH read and write for arbitrary skeletons and channel orders, vectorised over frames.
 
-The hierarchy is parsed line by line (it is small); the motion section is parsed in one call into a
-``(frames, channels)`` array. Every malformation raises :class:`MocapFormatError` naming the file and
-line. The declared frame count is only compared with the rows found, never used to allocate, so a
-header that claims 10^12 frames costs nothing.
+The hierarchy is parsed line by line (it is small); the motion section is parsed in one call
+into a ``(frames, channels)`` array. Every malformation raises :class:`MocapFormatError` naming
+the file and line. The declared frame count is only compared with the rows found, never used
+to allocate, so a header that claims 10^12 frames costs nothing.
 """
 
 from __future__ import annotations

@@ -81,7 +81,9 @@ class Skeleton:
 
     def channel_names(self) -> list[str]:
         """Flat ``Joint.Channel`` names in file column order."""
-        return [f"{n}.{c}" for n, chans in zip(self.names, self.channels, strict=True) for c in chans]
+        return [
+            f"{n}.{c}" for n, chans in zip(self.names, self.channels, strict=True) for c in chans
+        ]
 
     def channel_start(self) -> np.ndarray:
         """``(J,)`` first column of each joint's channels."""
@@ -142,9 +144,7 @@ class Skeleton:
                 out[:, j] = values[:, cols]
         return out
 
-    def forward_kinematics(
-        self, values: np.ndarray, include_end_sites: bool = False
-    ) -> np.ndarray:
+    def forward_kinematics(self, values: np.ndarray, include_end_sites: bool = False) -> np.ndarray:
         """World joint positions ``(F, J, 3)`` (``(F, J + E, 3)`` with end sites appended)."""
         rot_world, pos = self.world_transforms(values)
         if not include_end_sites or len(self.end_parents) == 0:
@@ -187,8 +187,10 @@ class Skeleton:
         return np.concatenate([self.parents, self.end_parents])
 
     def same_structure(self, other: Skeleton) -> bool:
-        return self.names == other.names and self.channels == other.channels and np.array_equal(
-            self.parents, other.parents
+        return (
+            self.names == other.names
+            and self.channels == other.channels
+            and np.array_equal(self.parents, other.parents)
         )
 
     # -- serialisation (checkpoints hold no pickles) -------------------------------------------
@@ -250,7 +252,9 @@ class Motion:
         return self.skeleton.forward_kinematics(self.values, include_end_sites)
 
     def slice(self, start: int, stop: int) -> Motion:
-        return Motion(self.skeleton, self.values[start:stop].copy(), self.fps, self.name, self.source)
+        return Motion(
+            self.skeleton, self.values[start:stop].copy(), self.fps, self.name, self.source
+        )
 
 
 def check_finite(values: np.ndarray, path: str | Path | None, first_line: int | None) -> None:

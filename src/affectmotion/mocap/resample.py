@@ -1,0 +1,73 @@
+"""Resampling motions to a target frame rate, rotations as rotations (slerp, never Euler averaging).
+
+An integer ratio (120 -> 30 fps) keeps every k-th frame exactly; any other ratio interpolates
+positions linearly and joint rotations by quaternion slerp, then writes them back as continuous
+Euler angles in each joint's own order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from affectmotion.errors import ConfigError
+from affectmotion.mocap.positions import PointMotion
+from affectmotion.mocap.rotations import continuous_euler, continuous_quaternions, slerp
+from affectmotion.mocap.skeleton import Motion
+
+
+def _sample_times(n_frames: int, fps_in: float, fps_out: float) -> np.ndarray:
+    """Source frame coordinates (fractional) of the output frames."""
+    if fps_out <= 0 or not np.isfinite(fps_out):
+        raise ConfigError(f"target fps must be positive, got {fps_out}")
+    n_out = int(np.floor((n_frames - 1) * fps_out / fps_in + 1e-9)) + 1
+    return np.arange(n_out) * (fps_in / fps_out)
+
+
+def _integer_step(fps_in: float, fps_out: float) -> int | None:
+    ratio = fps_in / fps_out
+    step = round(ratio)
+    return step if step >= 1 and abs(ratio - step) < 1e-6 else None
+
+
+def resample(motion: Motion | PointMotion, fps: float) -> Motion | PointMotion:
+    """Return the motion at ``fps`` (the same object if it is already there)."""
+    if abs(motion.fps - fps) < 1e-9:
+        return motion
+    step = _integer_step(motion.fps, fps)
+    if isinstance(motion, PointMotion):
+        pos = motion.positions
+        if step is not None:
+            new = pos[::step].copy()
+        else:
+            t = _sample_times(motion.n_frames, motion.fps, fps)
+            i0 = np.minimum(np.floor(t).astype(int), motion.n_frames - 1)
+            i1 = np.minimum(i0 + 1, motion.n_frames - 1)
+            w = (t - i0)[:, None, None]
+            new = (1 - w) * pos[i0] + w * pos[i1]
+        return PointMotion(list(motion.names), motion.parents, new, fps, motion.name, motion.source)
+    if step is not None:
+        return Motion(
+            motion.skeleton, motion.values[::step].copy(), fps, motion.name, motion.source
+        )
+    return _resample_bvh(motion, fps)
+
+
+def _resample_bvh(motion: Motion, fps: float) -> Motion:
+    sk = motion.skeleton
+    t = _sample_times(motion.n_frames, motion.fps, fps)
+    i0 = np.minimum(np.floor(t).astype(int), motion.n_frames - 1)
+    i1 = np.minimum(i0 + 1, motion.n_frames - 1)
+    w = t - i0
+    src = motion.values
+    out = (1 - w)[:, None] * src[i0] + w[:, None] * src[i1]  # positions: linear
+    for j in range(sk.n_joints):
+        order = sk.rotation_order(j)
+        if not order:
+            continue
+        cols = sk.rotation_columns(j)
+        q = Rotation.from_euler(order, src[:, cols], degrees=True).as_quat()
+        q = continuous_quaternions(q)
+        qi = slerp(q[i0], q[i1], w)
+        out[:, cols] = continuous_euler(Rotation.from_quat(qi), order, reference=src[0, cols])
+    return Motion(sk, out, fps, motion.name, motion.source)

@@ -1,0 +1,69 @@
+"""Rotation helpers for resampling and export: quaternion slerp, continuous Euler angles."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def continuous_quaternions(quat: np.ndarray) -> np.ndarray:
+    """Flip signs along axis 0 so that consecutive quaternions lie in the same hemisphere."""
+    q = np.array(quat, dtype=np.float64, copy=True)
+    if len(q) < 2:
+        return q
+    dots = np.einsum("f...i,f...i->f...", q[1:], q[:-1])
+    # cumulative parity of the flips needed at each frame
+    flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
+    q[1:] *= flips[..., None]
+    return q
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Spherical interpolation of unit quaternions ``(..., 4)`` with weights ``w`` (``...``)."""
+    dot = np.einsum("...i,...i->...", q0, q1)
+    q1 = np.where(dot[..., None] < 0, -q1, q1)
+    dot = np.abs(dot).clip(-1.0, 1.0)
+    theta = np.arccos(dot)
+    sin = np.sin(theta)
+    small = sin < 1e-8
+    safe = np.where(small, 1.0, sin)
+    a = np.where(small, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
+    b = np.where(small, w, np.sin(w * theta) / safe)
+    out = a[..., None] * q0 + b[..., None] * q1
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def continuous_euler(rot: Rotation, order: str, reference: np.ndarray | None = None) -> np.ndarray:
+    """Intrinsic Euler angles (degrees, ``(F, 3)``) of a sequence of rotations, without flips.
+
+    Each Euler triple has an equivalent twin ``(a + 180, 180 - b, c + 180)`` (for proper orders
+    such as ZXZ: ``(a + 180, -b, c + 180)``) and copies shifted by 360 degrees. The fast path
+    unwraps 360-degree jumps; if a twin jump remains (the middle angle crossed +-90 degrees), frames
+    are walked one by one choosing the representative nearest the previous frame.
+    ``reference`` is the triple the first frame should stay near.
+    """
+    base = rot.as_euler(order, degrees=True).reshape(-1, 3)
+    proper = order[0] == order[2]
+
+    def twin(e: np.ndarray) -> np.ndarray:
+        t = e + np.array([180.0, 0.0, 180.0])
+        t[..., 1] = -e[..., 1] if proper else 180.0 - e[..., 1]
+        return t
+
+    def nearest(e: np.ndarray, prev: np.ndarray) -> np.ndarray:
+        cands = np.stack([e, twin(e)])
+        cands = cands + 360.0 * np.round((prev - cands) / 360.0)
+        return cands[np.argmin(np.abs(cands - prev).sum(axis=1))]
+
+    if len(base) == 0:
+        return base
+    if reference is not None:
+        base[0] = nearest(base[0], np.asarray(reference, dtype=np.float64))
+    fast = np.unwrap(base, period=360.0, axis=0)
+    if len(fast) < 2 or np.abs(np.diff(fast, axis=0)).sum(axis=1).max() < 90.0:
+        return fast
+    out = np.empty_like(base)
+    out[0] = base[0]
+    for f in range(1, len(base)):
+        out[f] = nearest(base[f], out[f - 1])
+    return out
