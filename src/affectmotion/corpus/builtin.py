@@ -1,0 +1,128 @@
+"""Built-in corpora found under a data root: ``bandai-walk``, ``bandai-all``, ``moda-bvh``,
+``moda-positions``; and :func:`load_corpus`, which also takes a user's CSV manifest."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+from tqdm import tqdm
+
+from affectmotion.corpus.annotation import read_annotation
+from affectmotion.corpus.clip import Clip, zone_centre
+from affectmotion.corpus.manifest import load_manifest
+from affectmotion.errors import DataNotFoundError
+from affectmotion.mocap.bvh import read_bvh
+from affectmotion.mocap.positions import read_position_csv
+from affectmotion.mocap.resample import resample
+from affectmotion.paths import find_data_root
+
+BANDAI_NAME = re.compile(
+    r"dataset-(?P<ds>\d)_(?P<content>[a-z-]+)_(?P<style>[a-z-]+)_(?P<take>\d+)$"
+)
+MODA_POS_NAME = re.compile(r"AV_StraightWalk_(?P<actor>[A-Za-z]+)_(?P<zone>[HNL]V[HNL]A)$")
+MODA_BVH_NAME = re.compile(
+    r"AV_8Walk_(?:(?P<actor>[A-Za-z]+)_)?(?P<zone>[HNL]V[HNL]A)_Rep(?P<rep>\d+)$"
+)
+
+
+def _require(path: Path, what: str) -> Path:
+    if not path.is_dir():
+        raise DataNotFoundError(f"{what} not found: expected the folder {path}")
+    return path
+
+
+def _bandai_files(root: Path, walk_only: bool) -> list[Path]:
+    d1 = _require(root / "bandai" / "dataset-1" / "data", "Bandai dataset-1")
+    files = sorted(d1.glob("dataset-1_walk_*.bvh" if walk_only else "dataset-1_*.bvh"))
+    if walk_only:
+        d2 = _require(root / "bandai" / "dataset-2-walk" / "data", "Bandai dataset-2-walk")
+        files += sorted(d2.glob("dataset-2_walk_*.bvh"))
+    return files
+
+
+def _bandai_clip(path: Path, fps: float, table: dict[str, tuple[float, float]]) -> Clip:
+    m = BANDAI_NAME.match(path.stem)
+    if not m:
+        raise DataNotFoundError(f"{path}: not a Bandai file name (dataset-N_content_style_take)")
+    motion = resample(read_bvh(path), fps)
+    style = m["style"]
+    valence, arousal = table.get(style, (None, None))
+    labels: dict[str, float | str | None] = {
+        "valence": valence,
+        "arousal": arousal,
+        "style": style,
+        "content": m["content"],
+        "dataset": f"bandai-{m['ds']}",
+        "take": m["take"],
+    }
+    # dataset-2's takes are separate recordings; dataset-1's two takes are grouped by take id
+    return Clip(motion, labels, path.stem, group=f"bandai-{m['ds']}-take{m['take']}")
+
+
+def _load_bandai(root: Path, fps: float, walk_only: bool, progress: bool) -> list[Clip]:
+    table = read_annotation()
+    files = _bandai_files(root, walk_only)
+    return [_bandai_clip(p, fps, table) for p in tqdm(files, "reading", disable=not progress)]
+
+
+def _load_moda_bvh(root: Path, fps: float, progress: bool) -> list[Clip]:
+    folder = _require(root / "moda" / "bvh", "MoDa BVH clips")
+    clips = []
+    for p in tqdm(sorted(folder.glob("*.bvh")), "reading", disable=not progress):
+        m = MODA_BVH_NAME.match(p.stem)
+        zone = m["zone"] if m else "HVHA"
+        actor = (m["actor"] if m and m["actor"] else "actor2") if m else "unknown"
+        v, a = zone_centre(zone)
+        labels = {"valence": v, "arousal": a, "actor": actor, "content": "walk"}
+        clips.append(Clip(resample(read_bvh(p), fps), labels, p.stem, group=actor))
+    return clips
+
+
+def _load_moda_positions(root: Path, fps: float, progress: bool) -> list[Clip]:
+    folder = _require(root / "moda" / "positions", "MoDa position clips")
+    skel = folder / "ECU3.skel"
+    clips = []
+    for p in tqdm(sorted(folder.glob("AV_*.csv")), "reading", disable=not progress):
+        m = MODA_POS_NAME.match(p.stem)
+        if not m:
+            continue
+        v, a = zone_centre(m["zone"])
+        labels = {"valence": v, "arousal": a, "actor": m["actor"], "content": "walk"}
+        clips.append(Clip(resample(read_position_csv(p, skel), fps), labels, p.stem, p.stem))
+    return clips
+
+
+CORPORA: dict[str, Callable[[Path, float, bool], list[Clip]]] = {
+    "bandai-walk": lambda root, fps, pr: _load_bandai(root, fps, True, pr),
+    "bandai-all": lambda root, fps, pr: _load_bandai(root, fps, False, pr),
+    "moda-bvh": _load_moda_bvh,
+    "moda-positions": _load_moda_positions,
+}
+
+
+def load_corpus(
+    name: str,
+    data_root: str | Path | None = None,
+    fps: float = 30.0,
+    labelled_only: bool = False,
+    progress: bool = False,
+) -> list[Clip]:
+    """Load a built-in corpus by name, or a user corpus from a CSV manifest path.
+
+    Clips are resampled to ``fps``. ``labelled_only`` drops clips without valence and arousal.
+    """
+    if name in CORPORA:
+        clips = CORPORA[name](find_data_root(data_root), fps, progress)
+    elif name.endswith(".csv") or Path(name).is_file():
+        clips = load_manifest(name, fps=fps, progress=progress)
+    else:
+        raise DataNotFoundError(
+            f"unknown corpus {name!r}: use one of {', '.join(CORPORA)} or a manifest .csv path"
+        )
+    if labelled_only:
+        clips = [c for c in clips if c.labelled]
+    if not clips:
+        raise DataNotFoundError(f"corpus {name!r} has no clips under the data root")
+    return clips

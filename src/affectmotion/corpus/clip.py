@@ -1,0 +1,75 @@
+"""Labelled clips and the affect zones: the 3 x 3 grid of valence and arousal levels."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from affectmotion.mocap.positions import PointMotion
+from affectmotion.mocap.skeleton import Motion
+
+LEVEL_CODES = {-1: "L", 0: "N", 1: "H"}
+# the paper's nine zones, valence-major, high first: HVHA HVNA HVLA NVHA ... LVLA
+ZONES = [f"{v}V{a}A" for v in "HNL" for a in "HNL"]
+
+
+def level_of(value: float) -> int:
+    """Affect level of a value in [-1, 1]: -1 below -1/3, +1 above 1/3, else 0."""
+    if value > 1.0 / 3.0:
+        return 1
+    if value < -1.0 / 3.0:
+        return -1
+    return 0
+
+
+def zone_of(valence: float, arousal: float) -> str:
+    """The zone code of a valence/arousal pair, e.g. ``zone_of(1, -1) == 'HVLA'``."""
+    return f"{LEVEL_CODES[level_of(valence)]}V{LEVEL_CODES[level_of(arousal)]}A"
+
+
+def zone_centre(zone: str) -> tuple[float, float]:
+    """Valence and arousal at the centre of a zone code such as ``'LVNA'``."""
+    inverse = {c: v for v, c in LEVEL_CODES.items()}
+    if len(zone) != 4 or zone[1] != "V" or zone[3] != "A" or zone[0] not in inverse:
+        raise ValueError(f"not a zone code: {zone!r} (expected e.g. HVHA, NVLA)")
+    if zone[2] not in inverse:
+        raise ValueError(f"not a zone code: {zone!r} (expected e.g. HVHA, NVLA)")
+    return float(inverse[zone[0]]), float(inverse[zone[2]])
+
+
+@dataclass
+class Clip:
+    """A motion with its labels.
+
+    ``labels`` holds ``valence`` and ``arousal`` (floats in [-1, 1], or ``None`` when the clip has
+    no affect label) and any extra labels (``style``, ``content``, ``dataset``...); ``group`` names
+    the take or actor, for splits that keep a group on one side; ``zone`` is derived.
+    """
+
+    motion: Motion | PointMotion
+    labels: dict[str, float | str | None] = field(default_factory=dict)
+    name: str = ""
+    group: str = ""
+
+    @property
+    def valence(self) -> float | None:
+        v = self.labels.get("valence")
+        return None if v is None else float(v)
+
+    @property
+    def arousal(self) -> float | None:
+        a = self.labels.get("arousal")
+        return None if a is None else float(a)
+
+    @property
+    def labelled(self) -> bool:
+        return self.valence is not None and self.arousal is not None
+
+    @property
+    def zone(self) -> str | None:
+        if not self.labelled:
+            return None
+        return zone_of(self.valence, self.arousal)
+
+    @property
+    def n_frames(self) -> int:
+        return self.motion.n_frames
