@@ -1,0 +1,34 @@
+"""Pretrained checkpoints shipped inside the package, and where to find them."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from affectmotion.errors import AffectMotionError
+
+MODELS = {
+    "bandai-walk": "fcrbm-bandai-walk.npz",
+    "moda-positions": "fcrbm-moda-positions.npz",
+}
+DEFAULT = "bandai-walk"
+
+
+def model_path(name: str = DEFAULT) -> Path:
+    """Path of a shipped checkpoint by corpus name; a clear error if it is not installed."""
+    if name not in MODELS:
+        raise AffectMotionError(
+            f"no pretrained model named {name!r}: choose one of {', '.join(MODELS)}"
+        )
+    path = Path(str(resources.files("affectmotion.pretrained") / MODELS[name]))
+    if not path.is_file():
+        raise AffectMotionError(
+            f"the pretrained model {MODELS[name]} is not installed with this package "
+            f"(looked for {path}); pass --model CHECKPOINT"
+        )
+    return path
+
+
+def default_model_path() -> Path:
+    """The checkpoint that ``generate``, ``serve`` and ``evaluate`` use without ``--model``."""
+    return model_path(DEFAULT)
