@@ -6,7 +6,7 @@ Label CSV format (header required, one clip per row; paths relative to the CSV's
 
 ``source_kind`` (alias ``source`` or ``kind``) is ``recorded`` or ``generated``. Without a CSV
 row, a clip's label comes from its file name: Bandai style names (``dataset-1_walk_happy_001``)
-via the circumplex annotation table of the shared data README, or a zone code such as ``HVLA``
+via the corpus's editable affect annotation table, or a zone code such as ``HVLA``
 in the name (MoDa files). The ratings-as-labels file is written in the corpus loader's user
 manifest format, ``path,valence,arousal``.
 """
@@ -22,26 +22,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from affectmotion.atomic import atomic_write_text
+from affectmotion.corpus import read_annotation, zone_centre
+from affectmotion.corpus.builtin import BANDAI_NAME
 from affectmotion.errors import ConfigError, DataNotFoundError
 from affectmotion.study.manifest import SOURCE_KINDS
 
-LEVELS = {"H": 1.0, "N": 0.0, "L": -1.0}
-
-# Bandai style -> (valence, arousal): the circumplex annotation proposed in the data README.
-BANDAI_STYLE_AFFECT: dict[str, tuple[float, float]] = {
-    "happy": (1.0, 1.0),
-    "proud": (1.0, 0.0),
-    "active": (0.0, 1.0),
-    "normal": (0.0, 0.0),
-    "tired": (0.0, -1.0),
-    "exhausted": (0.0, -1.0),
-    "angry": (-1.0, 1.0),
-    "not-confident": (-1.0, 0.0),
-    "sad": (-1.0, -1.0),
-}
-
-_ZONE_RE = re.compile(r"(?:^|[_\-. ])([HNL])V([HNL])A(?=$|[_\-. ])")
-_BANDAI_RE = re.compile(r"^dataset-\d+[^_]*_[^_]+_([^_]+)_\d+$")
+_ZONE_RE = re.compile(r"(?:^|[_\-. ])([HNL]V[HNL]A)(?=$|[_\-. ])")
 _KIND_COLUMNS = ("source_kind", "source", "kind")
 
 
@@ -55,15 +41,23 @@ class ClipLabel:
     extra: dict[str, str] = field(default_factory=dict)
 
 
-def affect_from_name(path: str | Path) -> tuple[float, float] | None:
-    """(valence, arousal) implied by a clip's file name, or None if the name carries no label."""
+def affect_from_name(
+    path: str | Path, annotation: dict[str, tuple[float, float]] | None = None
+) -> tuple[float, float] | None:
+    """(valence, arousal) implied by a clip's file name, or None if the name carries no label.
+
+    Bandai names (``dataset-1_walk_happy_001``) use the corpus's affect annotation table
+    (``annotation``, default :func:`affectmotion.corpus.read_annotation`); any other name with
+    a zone code (``AV_StraightWalk_Mered_HVLA``) gets the centre of that zone.
+    """
     stem = Path(path).stem
-    m = _BANDAI_RE.match(stem)
-    if m and m.group(1).lower() in BANDAI_STYLE_AFFECT:
-        return BANDAI_STYLE_AFFECT[m.group(1).lower()]
+    m = BANDAI_NAME.match(stem)
+    if m:
+        table = annotation if annotation is not None else read_annotation()
+        return table.get(m["style"])
     m = _ZONE_RE.search(stem)
     if m:
-        return LEVELS[m.group(1)], LEVELS[m.group(2)]
+        return zone_centre(m.group(1))
     return None
 
 
