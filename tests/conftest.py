@@ -33,3 +33,55 @@ def data_root() -> Path:
             pytrace=False,
         )
     return root.resolve()
+
+
+# -- the shared files, parsed once per session ---------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def all_bvh_paths(data_root: Path) -> list[Path]:
+    """Every BVH file under the data root, sorted."""
+    paths = sorted(data_root.rglob("*.bvh"))
+    assert paths, f"no BVH files under {data_root}"
+    return paths
+
+
+@pytest.fixture(scope="session")
+def all_bvh(all_bvh_paths: list[Path]):
+    """``{path: Motion}`` for every shared BVH file (parsed once per test session)."""
+    from affectmotion.mocap.bvh import read_bvh
+
+    return {p: read_bvh(p) for p in all_bvh_paths}
+
+
+@pytest.fixture(scope="session")
+def bandai_walk_paths(data_root: Path) -> list[Path]:
+    """Bandai walking clips: dataset-1 ``walk_*`` (both takes) and all of dataset-2 walk."""
+    d1 = sorted((data_root / "bandai/dataset-1/data").glob("dataset-1_walk_*.bvh"))
+    d2 = sorted((data_root / "bandai/dataset-2-walk/data").glob("*.bvh"))
+    assert len(d1) == 30, f"expected 30 dataset-1 walk clips, found {len(d1)}"
+    assert len(d2) == 175, f"expected 175 dataset-2 walk clips, found {len(d2)}"
+    return d1 + d2
+
+
+@pytest.fixture(scope="session")
+def moda_bvh_paths(data_root: Path) -> list[Path]:
+    paths = sorted((data_root / "moda/bvh").glob("*.bvh"))
+    assert len(paths) == 5, f"expected the 5 MoDa BVH clips, found {len(paths)}"
+    return paths
+
+
+@pytest.fixture(scope="session")
+def moda_csv_paths(data_root: Path) -> list[Path]:
+    """The nine MoDa position CSVs (one per valence/arousal zone; ``tpose.csv`` excluded)."""
+    paths = sorted((data_root / "moda/positions").glob("AV_*.csv"))
+    assert len(paths) == 9, f"expected the 9 MoDa position CSVs, found {len(paths)}"
+    return paths
+
+
+@pytest.fixture(scope="session")
+def moda_csv(moda_csv_paths: list[Path]):
+    """``{path: PointMotion}`` for the nine MoDa position CSVs."""
+    from affectmotion.mocap.positions import read_position_csv
+
+    return {p: read_position_csv(p) for p in moda_csv_paths}
