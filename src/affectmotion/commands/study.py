@@ -47,6 +47,7 @@ def cmd_prepare(args: argparse.Namespace) -> int:
         default_kind=args.kind,
         video_format=args.format,
         fps=args.fps,
+        max_seconds=args.max_seconds,
         force=args.force,
     )
     kinds = {k: sum(c.source_kind == k for c in manifest.clips) for k in SOURCE_KINDS}
@@ -163,6 +164,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--format", choices=("mp4", "gif"), default="mp4", help="video format")
     p.add_argument("--fps", type=float, default=None, help="video frame rate (renderer default)")
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=None,
+        help="cut every clip to this many seconds (same length for all clips)",
+    )
     p.add_argument("--seed", type=int, default=None, help="seed for the neutral clip ids")
     p.add_argument("--force", action="store_true", help="replace an existing study manifest")
     p.set_defaults(func=cmd_prepare)

@@ -7,7 +7,9 @@ Videos are rendered without a title: the original file name never reaches the vi
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -92,15 +94,28 @@ def neutral_ids(n: int, rng: np.random.Generator) -> list[str]:
     return [f"clip_{int(k):0{width}d}" for k in numbers]
 
 
-def default_renderer() -> RenderFn:
-    """The project renderer, ``affectmotion.render.render_file``."""
+def render_neutral(
+    path: Path,
+    out: Path,
+    *,
+    fps: float | None = None,
+    max_seconds: float | None = None,
+    progress: bool = False,
+) -> Path:
+    """Render one clip with the project renderer, untitled, optionally cut to ``max_seconds``.
+
+    The renderer titles a clip with its file name by default; a study video must not show it,
+    so the clip is loaded, its title blanked, and rendered with ``render_clips``.
+    """
     try:
-        from affectmotion.render import render_file
+        from affectmotion.render import load_render_clip, render_clips
     except ImportError as exc:
-        raise ConfigError(
-            "the renderer (affectmotion.render.render_file) is not available: " + str(exc)
-        ) from exc
-    return render_file
+        raise ConfigError(f"the renderer (affectmotion.render) is not available: {exc}") from exc
+    clip = load_render_clip(path)
+    clip = dataclasses.replace(clip, title="")
+    if max_seconds is not None:
+        clip = clip.slice(0, max(1, round(max_seconds * clip.fps)))
+    return render_clips([clip], out, fps=fps, progress=progress)
 
 
 def label_for(
@@ -132,6 +147,7 @@ def prepare_study(
     default_kind: str = "recorded",
     video_format: str = "mp4",
     fps: float | None = None,
+    max_seconds: float | None = None,
     force: bool = False,
     render: RenderFn | None = None,
     progress: bool = True,
@@ -139,7 +155,10 @@ def prepare_study(
     """Render ``clips`` into ``out_dir/media`` under neutral ids; write ``out_dir/manifest.json``.
 
     ``labels`` is a label CSV path or an already read mapping; clips it does not list take
-    their label from their file name. Refuses an existing study unless ``force``.
+    their label from their file name. ``max_seconds`` cuts every clip to the same length
+    (a length difference between recorded and generated clips would be a cue). ``render``
+    replaces :func:`render_neutral` (same keyword arguments). Refuses an existing study
+    unless ``force``.
     """
     out_dir = Path(out_dir)
     if default_kind not in SOURCE_KINDS:
@@ -156,7 +175,9 @@ def prepare_study(
     paths = [Path(p).resolve() for p in clips]
     if not paths:
         raise DataNotFoundError("no clips to prepare")
-    render = render or default_renderer()
+    if max_seconds is not None and not (math.isfinite(max_seconds) and max_seconds > 0):
+        raise ConfigError(f"--max-seconds must be positive, got {max_seconds}")
+    render = render or render_neutral
     ids = neutral_ids(len(paths), rng)
     media = out_dir / MEDIA_DIR
     media.mkdir(parents=True, exist_ok=True)
@@ -171,7 +192,7 @@ def prepare_study(
             unlabelled.append(str(path))
         video = f"{clip_id}.{video_format}"
         try:
-            render(path, media / video, title="", fps=fps)
+            render(path, media / video, fps=fps, max_seconds=max_seconds)
         except AffectMotionError:
             raise
         except Exception as exc:  # a renderer failure on one file: name the file
@@ -203,6 +224,7 @@ def prepare_study(
             "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "video_format": video_format,
             "fps": fps,
+            "max_seconds": max_seconds,
         },
     )
     save_manifest(out_dir, manifest)
