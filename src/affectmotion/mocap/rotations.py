@@ -6,6 +6,34 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 
+def axis_angle_matrices(axis: str, angles: np.ndarray) -> np.ndarray:
+    """``(..., 3, 3)`` rotations by ``angles`` (radians) about ``'X'``, ``'Y'`` or ``'Z'``."""
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.zeros((*np.shape(angles), 3, 3))
+    i = "XYZ".index(axis)
+    j, k = (i + 1) % 3, (i + 2) % 3
+    out[..., i, i] = 1.0
+    out[..., j, j] = c
+    out[..., k, k] = c
+    out[..., j, k] = -s
+    out[..., k, j] = s
+    return out
+
+
+def euler_matrices(order: str, degrees: np.ndarray) -> np.ndarray:
+    """Intrinsic Euler angles ``(..., len(order))`` in degrees -> ``(..., 3, 3)`` matrices.
+
+    ``order`` is upper case, as in BVH channel lists: ``'ZXY'`` gives ``Rz(a) @ Rx(b) @ Ry(c)``
+    (the same as ``Rotation.from_euler('ZXY', ...)``), computed with plain numpy over any batch
+    shape, which is much faster than one scipy call per joint.
+    """
+    rad = np.deg2rad(np.asarray(degrees, dtype=np.float64))
+    out = axis_angle_matrices(order[0], rad[..., 0])
+    for n, axis in enumerate(order[1:], start=1):
+        out = out @ axis_angle_matrices(axis, rad[..., n])
+    return out
+
+
 def continuous_quaternions(quat: np.ndarray) -> np.ndarray:
     """Flip signs along axis 0 so that consecutive quaternions lie in the same hemisphere."""
     q = np.array(quat, dtype=np.float64, copy=True)

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from affectmotion.errors import MocapFormatError
+from affectmotion.mocap.rotations import euler_matrices
 
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
@@ -127,12 +127,21 @@ class Skeleton:
         values = np.asarray(values, dtype=np.float64)
         n_frames = values.shape[0]
         out = np.broadcast_to(np.eye(3), (n_frames, self.n_joints, 3, 3)).copy()
+        # one batched conversion per distinct rotation order (Bandai, MoDa: a single one)
+        for order, joints, cols in self._rotation_groups():
+            out[:, joints] = euler_matrices(order, values[:, cols])
+        return out
+
+    def _rotation_groups(self) -> list[tuple[str, list[int], np.ndarray]]:
+        """``(order, joints, (len(joints), len(order)) columns)`` for each distinct order."""
+        groups: dict[str, tuple[list[int], list[list[int]]]] = {}
         for j in range(self.n_joints):
             order = self.rotation_order(j)
             if order:
-                angles = values[:, self.rotation_columns(j)]
-                out[:, j] = Rotation.from_euler(order, angles, degrees=True).as_matrix()
-        return out
+                joints, cols = groups.setdefault(order, ([], []))
+                joints.append(j)
+                cols.append(self.rotation_columns(j))
+        return [(o, js, np.array(cs, dtype=np.int64)) for o, (js, cs) in groups.items()]
 
     def local_translations(self, values: np.ndarray) -> np.ndarray:
         """``(F, J, 3)`` local translations: position channels where present, else the offset."""
