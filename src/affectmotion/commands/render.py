@@ -1,4 +1,4 @@
-"""``affectmotion render``: BVH / position CSV files to stick-figure GIF, MP4 or PNG frame strips."""
+"""``affectmotion render``: BVH / position CSV files to stick-figure GIF, MP4 or PNG strips."""
 
 from __future__ import annotations
 
@@ -34,21 +34,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output file: .gif, .mp4 or .png (frame strip)")
     p.add_argument("--titles", nargs="+", help="one title per input (default: the file names)")
     p.add_argument("--no-titles", action="store_true", help="draw no titles")
-    p.add_argument("--grid", help="panel layout RxC, e.g. 3x3 (default: near-square for video, "
-                   "one column for PNG)")
+    p.add_argument(
+        "--grid",
+        help="panel layout RxC, e.g. 3x3 (default: near-square for video, one column for PNG)",
+    )
     p.add_argument("--every", type=int, default=16, help="PNG strips: draw every K-th frame")
-    p.add_argument("--fps", type=float, help="video frame rate (default: the clip's, 30 for "
-                   "120 fps captures); clips are resampled so they play in real time")
+    p.add_argument(
+        "--fps",
+        type=float,
+        help="video frame rate (default: the clip's, 30 for "
+        "120 fps captures); clips are resampled so they play in real time",
+    )
     p.add_argument("--start", type=int, default=0, help="first frame to render")
     p.add_argument("--frames", type=int, help="number of frames to render (default: all)")
-    p.add_argument("--size", help="panel size WxH for video (default 640x480 for one clip); "
-                   "for PNG strips the height sets the figure height")
+    p.add_argument(
+        "--size",
+        help="panel size WxH for video (default 640x480 for one clip); "
+        "for PNG strips the height sets the figure height",
+    )
     p.add_argument("--label", help="caption written at the bottom (e.g. 'v=+0.8 a=-0.5')")
-    p.add_argument("--labels", nargs="+", metavar="FILE",
-                   help="per-frame labels for PNG strips, one .csv/.npy per input: columns of "
-                   "values (a header row names them, e.g. valence,arousal)")
-    p.add_argument("--view", default="three-quarter",
-                   choices=["three-quarter", "front", "side", "back"], help="video camera view")
+    p.add_argument(
+        "--labels",
+        nargs="+",
+        metavar="FILE",
+        help="per-frame labels for PNG strips, one .csv/.npy per input: columns of "
+        "values (a header row names them, e.g. valence,arousal)",
+    )
+    p.add_argument(
+        "--view",
+        default="three-quarter",
+        choices=["three-quarter", "front", "side", "back"],
+        help="video camera view",
+    )
     p.add_argument("--no-ground", action="store_true", help="plain background, no ground plane")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -82,7 +99,9 @@ def read_labels(path: str | Path, n_frames: int) -> dict[str, np.ndarray] | np.n
         try:
             rows.append([float(c) for c in ln.split(",")])
         except ValueError:
-            raise ConfigError(f"{path}:{k + 1 + (names is not None)}: not numbers: {ln!r}") from None
+            raise ConfigError(
+                f"{path}:{k + 1 + (names is not None)}: not numbers: {ln!r}"
+            ) from None
     width = len(names) if names else len(rows[0]) if rows else 0
     if any(len(r) != width for r in rows) or not rows:
         raise ConfigError(f"{path}: every row needs {width} values")
@@ -124,13 +143,22 @@ def run(args: argparse.Namespace) -> int:
         from affectmotion.render.grid import parse_size
 
         height = 300 if args.size is None else parse_size(args.size)[1]
-        render_strip(clips[0], out, every=args.every, labels=labels[0], label=args.label,
-                     height=height)
+        render_strip(
+            clips[0], out, every=args.every, labels=labels[0], label=args.label, height=height
+        )
     else:
         render_clips(
-            clips, out, grid=args.grid, fps=args.fps, size=args.size, every=args.every,
-            label=args.label, labels=labels if args.labels else None, view=args.view,
-            ground=not args.no_ground, progress=not args.quiet,
+            clips,
+            out,
+            grid=args.grid,
+            fps=args.fps,
+            size=args.size,
+            every=args.every,
+            label=args.label,
+            labels=labels if args.labels else None,
+            view=args.view,
+            ground=not args.no_ground,
+            progress=not args.quiet,
         )
     frames = max(c.n_frames for c in clips)
     print(f"wrote {out} ({len(clips)} clip{'s' if len(clips) > 1 else ''}, {frames} frames)")

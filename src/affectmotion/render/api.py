@@ -95,7 +95,12 @@ def render_clips(
     if kind == "png":
         height = 260 if size is None else parse_size(size)[1]
         img = strip_grid(
-            clips, (rows, cols), every=every, height=height, labels=labels, label=label,
+            clips,
+            (rows, cols),
+            every=every,
+            height=height,
+            labels=labels,
+            label=label,
             style=style,
         )
         return write_png(out, img)
@@ -105,7 +110,11 @@ def render_clips(
     indices = [frame_indices(c.n_frames, c.fps, out_fps) for c in clips]
     renderers = [
         FrameRenderer(
-            c, cell, style=style, view=view, ground=ground,
+            c,
+            cell,
+            style=style,
+            view=view,
+            ground=ground,
             label=label if len(clips) == 1 else None,
         )
         for c in clips
@@ -117,14 +126,14 @@ def render_clips(
     return write_video(out, frame, grid_r.n_frames, out_fps, progress=progress)
 
 
-def _with_caption(frame, label: str, size: tuple[int, int]):  # noqa: ANN001, ANN202
+def _with_caption(frame, label: str, size: tuple[int, int]):
     from PIL import ImageDraw
 
     from affectmotion.render.draw import font, text_size
 
     fnt = font(max(12, size[1] // 30))
 
-    def draw(t: int):  # noqa: ANN202
+    def draw(t: int):
         img = frame(t)
         d = ImageDraw.Draw(img)
         tw, th = text_size(d, label, fnt)
@@ -164,6 +173,4 @@ def render_file(
     if output_kind(out) == "png":
         height = 300 if size is None else parse_size(size)[1]
         return render_strip(clip, out, every=every, labels=labels, label=label, height=height)
-    return render_clips(
-        [clip], out, fps=fps, size=size, label=label, view=view, progress=progress
-    )
+    return render_clips([clip], out, fps=fps, size=size, label=label, view=view, progress=progress)

@@ -73,7 +73,9 @@ class RenderClip:
         if not (np.isfinite(self.fps) and self.fps > 0):
             raise ConfigError(f"clip {self.title!r}: fps must be positive, got {self.fps}")
         if self.up_axis not in ("y", "z"):
-            raise ConfigError(f"clip {self.title!r}: up_axis must be 'y' or 'z', got {self.up_axis!r}")
+            raise ConfigError(
+                f"clip {self.title!r}: up_axis must be 'y' or 'z', got {self.up_axis!r}"
+            )
         if not (np.isfinite(self.units_per_metre) and self.units_per_metre > 0):
             raise ConfigError(
                 f"clip {self.title!r}: units_per_metre must be positive, got {self.units_per_metre}"
@@ -97,7 +99,7 @@ class RenderClip:
 
     @classmethod
     def from_motion(cls, motion: object, title: str = "", **kwargs: object) -> RenderClip:
-        """Build a clip from a BVH :class:`~affectmotion.mocap.skeleton.Motion` or a ``PointMotion``.
+        """Build a clip from a BVH ``Motion`` or a ``PointMotion`` (positions and parents).
 
         Units are guessed from the figure's height (see :func:`guess_units_per_metre`) and the
         up axis from the body's longest per-frame extent, unless given in ``kwargs``.
@@ -120,8 +122,14 @@ class RenderClip:
         if upm is None:
             upm = guess_units_per_metre(positions, up_axis)
         return cls(
-            positions, parents, fps, title=title, up_axis=up_axis, units_per_metre=float(upm),
-            names=names, **kwargs,  # type: ignore[arg-type]
+            positions,
+            parents,
+            fps,
+            title=title,
+            up_axis=up_axis,
+            units_per_metre=float(upm),
+            names=names,
+            **kwargs,  # type: ignore[arg-type]
         )
 
     def slice(self, start: int = 0, n_frames: int | None = None) -> RenderClip:
@@ -135,12 +143,18 @@ class RenderClip:
         stop = self.n_frames if n_frames is None else min(self.n_frames, start + n_frames)
         labels = None if self.labels is None else {k: v[start:stop] for k, v in self.labels.items()}
         return RenderClip(
-            self.positions[start:stop], self.parents, self.fps, self.title, self.up_axis,
-            self.units_per_metre, self.names, labels,
+            self.positions[start:stop],
+            self.parents,
+            self.fps,
+            self.title,
+            self.up_axis,
+            self.units_per_metre,
+            self.names,
+            labels,
         )
 
     def to_world(self, positions: np.ndarray) -> np.ndarray:
-        """Convert positions in this clip's file units and axes to metres, Y up (no ground shift)."""
+        """Positions in this clip's units and axes to metres, Y up (no ground shift)."""
         p = np.asarray(positions, dtype=np.float64) / self.units_per_metre
         if self.up_axis == "z":  # (x, y, z) Z-up -> (x, z, -y) Y-up, still right-handed
             p = np.stack([p[..., 0], p[..., 2], -p[..., 1]], axis=-1)
@@ -196,7 +210,9 @@ def guess_units_per_metre(positions: np.ndarray, up_axis: str = "y") -> float:
     height = float(np.median(p[..., axis].max(axis=1) - p[..., axis].min(axis=1)))
     if not np.isfinite(height) or height <= 0:
         return 1.0
-    best = min(KNOWN_UNITS.values(), key=lambda u: abs(np.log(height / u / TYPICAL_FIGURE_HEIGHT_M)))
+    best = min(
+        KNOWN_UNITS.values(), key=lambda u: abs(np.log(height / u / TYPICAL_FIGURE_HEIGHT_M))
+    )
     if abs(np.log(height / best / TYPICAL_FIGURE_HEIGHT_M)) <= np.log(1.5):
         return float(best)
     return height / TYPICAL_FIGURE_HEIGHT_M
@@ -290,8 +306,16 @@ def analyse_figure(clip: RenderClip) -> Figure:
     head, head_centre, head_radius = _find_head(clip.names, parents, world, drawn, height)
     facing = _facing(world, side, drawn, pelvis)
     return Figure(
-        world=world, bones=bone_arr, bone_side=bone_side, head=head, head_centre=head_centre,
-        head_radius=head_radius, pelvis=pelvis, height=height, ground=ground, facing=facing,
+        world=world,
+        bones=bone_arr,
+        bone_side=bone_side,
+        head=head,
+        head_centre=head_centre,
+        head_radius=head_radius,
+        pelvis=pelvis,
+        height=height,
+        ground=ground,
+        facing=facing,
     )
 
 
@@ -308,7 +332,11 @@ def _find_head(
         for p, name in enumerate(names):
             low = name.lower()
             par = parents[p]
-            if "head" in low and "end" not in low and not (par >= 0 and "head" in names[par].lower()):
+            if (
+                "head" in low
+                and "end" not in low
+                and not (par >= 0 and "head" in names[par].lower())
+            ):
                 head = p
                 break
     if head is None:  # fall back to the highest centre point on average
@@ -333,7 +361,7 @@ def _find_head(
 
 
 def _facing(world: np.ndarray, side: np.ndarray, drawn: np.ndarray, pelvis: int) -> np.ndarray:
-    """Mean horizontal facing: ``cross(left - right, up)``, else the direction of travel, else +Z."""
+    """Mean horizontal facing ``cross(left - right, up)``, else the travel direction, else +Z."""
     up = np.array([0.0, 1.0, 0.0])
     left = [p for p in drawn if side[p] < 0]
     right = [p for p in drawn if side[p] > 0]

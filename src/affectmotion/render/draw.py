@@ -99,7 +99,7 @@ class FrameRenderer:
         self.camera = camera or follow_camera(self.figure, clip.fps, self.size, view=view)
         w, h = self.size
         self._big = (w * self.ss, h * self.ss)
-        self._lw = max(2, round(self.style.line_width * h * self.ss))
+        self._lw = max(2 * self.ss, round(self.style.line_width * h * self.ss))
         self._background = self._make_background()
         # Project the whole clip at once: joints, head centres and (for shadows) ground points.
         world = self.figure.world
@@ -138,7 +138,7 @@ class FrameRenderer:
         if not self.ground:
             return Image.new("RGB", (w, h), st.plain_background)
         cam = self.camera
-        horizon = int(round(cam.horizon_y(0) * self.ss))
+        horizon = round(cam.horizon_y(0) * self.ss)
         # Row where the far edge of the tiled disc appears: the ground fades from haze at the
         # horizon to the plain ground colour there.
         far = self._far_row()
@@ -182,18 +182,19 @@ class FrameRenderer:
         gx, gz = np.meshgrid(np.arange(x0, x0 + n), np.arange(z0, z0 + n), indexing="ij")
         light = ((gx + gz) % 2 == 0).ravel()
         gx, gz = gx.ravel()[light], gz.ravel()[light]
-        corners = np.stack(
-            [
-                np.stack([gx, gz], -1),
-                np.stack([gx + 1, gz], -1),
-                np.stack([gx + 1, gz + 1], -1),
-                np.stack([gx, gz + 1], -1),
-            ],
-            axis=1,
-        ).astype(np.float64) * ts  # (T, 4, 2) x, z
-        pts = np.stack(
-            [corners[..., 0], np.zeros(corners.shape[:2]), corners[..., 1]], axis=-1
-        )
+        corners = (
+            np.stack(
+                [
+                    np.stack([gx, gz], -1),
+                    np.stack([gx + 1, gz], -1),
+                    np.stack([gx + 1, gz + 1], -1),
+                    np.stack([gx, gz + 1], -1),
+                ],
+                axis=1,
+            ).astype(np.float64)
+            * ts
+        )  # (T, 4, 2) x, z
+        pts = np.stack([corners[..., 0], np.zeros(corners.shape[:2]), corners[..., 1]], axis=-1)
         cam_pts = (pts - cam.eye[i]) @ cam.basis[i].T
         depth = cam_pts[..., 2]
         ok = (depth > 0.3).all(axis=1)
@@ -209,7 +210,10 @@ class FrameRenderer:
         py = cam.centre[1] * self.ss - f * cam_pts[..., 1] / cam_pts[..., 2]
         w, h = self._big
         on_screen = (
-            (px.max(axis=1) >= 0) & (px.min(axis=1) < w) & (py.max(axis=1) >= 0) & (py.min(axis=1) < h)
+            (px.max(axis=1) >= 0)
+            & (px.min(axis=1) < w)
+            & (py.max(axis=1) >= 0)
+            & (py.min(axis=1) < h)
         )
         fog = np.clip((dist - st.fog_start) / max(r - st.fog_start, 1e-6), 0.0, 1.0)
         base = np.array(st.ground, dtype=np.float64)
@@ -244,7 +248,7 @@ class FrameRenderer:
             self._fill_disc(draw, i, centre, rad, ang, f, col)
         self._fill_disc(draw, i, centre, st.fog_start, ang, f, tuple(dark.astype(int).tolist()))
 
-    def _fill_disc(self, draw, i, centre, rad, ang, f, col) -> None:  # noqa: ANN001
+    def _fill_disc(self, draw, i, centre, rad, ang, f, col) -> None:
         cam = self.camera
         ring = np.stack(
             [centre[0] + rad * np.cos(ang), np.zeros_like(ang), centre[2] + rad * np.sin(ang)], -1
@@ -294,7 +298,9 @@ class FrameRenderer:
         for _, kind, k in items:
             if kind == 1:
                 x, y = self._head_px[i]
-                draw.ellipse([x - head_r, y - head_r, x + head_r, y + head_r], fill=self.style.centre)
+                draw.ellipse(
+                    [x - head_r, y - head_r, x + head_r, y + head_r], fill=self.style.centre
+                )
                 continue
             a, b = bones[k]
             pa, pb = tuple(pts[a]), tuple(pts[b])
@@ -316,5 +322,8 @@ class FrameRenderer:
         if self.label:
             tw, th = text_size(draw, self.label, fnt)
             draw.text(
-                ((self.size[0] - tw) / 2, h - th - 2 * pad), self.label, fill=self.style.text, font=fnt
+                ((self.size[0] - tw) / 2, h - th - 2 * pad),
+                self.label,
+                fill=self.style.text,
+                font=fnt,
             )

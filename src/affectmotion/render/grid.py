@@ -19,7 +19,9 @@ from affectmotion.render.strip import LabelsLike, strip_image
 _GRID = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
 
-def parse_grid(grid: str | tuple[int, int] | None, n: int, *, stacked: bool = False) -> tuple[int, int]:
+def parse_grid(
+    grid: str | tuple[int, int] | None, n: int, *, stacked: bool = False
+) -> tuple[int, int]:
     """``(rows, cols)`` from ``"RxC"`` or a tuple; by default near-square (or one column if
     ``stacked``). Raises :class:`ConfigError` when the grid is malformed or too small for ``n``."""
     if grid is None:

@@ -93,11 +93,26 @@ def look_at_basis(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def smooth_track(points: np.ndarray, fps: float, seconds: float) -> np.ndarray:
-    """Zero-phase Gaussian smoothing of a ``(F, k)`` track with a ``seconds``-long sigma."""
+    """Zero-phase Gaussian smoothing of a ``(F, k)`` track with a ``seconds``-long sigma.
+
+    The ends are extended by extrapolating the mean velocity of the last (first) ``sigma``
+    frames, so steady motion is kept up to the last frame instead of the smoothed track lagging
+    behind the figure there.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    n = points.shape[0]
     sigma = seconds * fps
-    if points.shape[0] < 2 or sigma <= 0:
+    if n < 2 or sigma <= 0:
         return points.copy()
-    return gaussian_filter1d(points, sigma=sigma, axis=0, mode="nearest")
+    pad = int(np.ceil(4 * sigma)) + 1  # gaussian_filter1d truncates at 4 sigma
+    m = max(1, min(n - 1, round(sigma)))
+    steps = np.arange(1, pad + 1, dtype=np.float64)[:, None]
+    v0 = (points[m] - points[0]) / m
+    v1 = (points[-1] - points[-1 - m]) / m
+    head = points[0] - steps[::-1] * v0
+    tail = points[-1] + steps * v1
+    ext = np.concatenate([head, points, tail])
+    return gaussian_filter1d(ext, sigma=sigma, axis=0, mode="nearest")[pad : pad + n]
 
 
 def rotate_y(vec: np.ndarray, degrees: float) -> np.ndarray:
@@ -138,9 +153,7 @@ def follow_camera(
 
     track = figure.world[:, figure.pelvis][:, [0, 2]]
     track = smooth_track(track, fps, smoothing)
-    target = np.stack(
-        [track[:, 0], np.full(len(track), 0.5 * figure.height), track[:, 1]], axis=-1
-    )
+    target = np.stack([track[:, 0], np.full(len(track), 0.5 * figure.height), track[:, 1]], axis=-1)
     direction = rotate_y(figure.facing, az)
     el_r = np.radians(el)
     offset = distance * (np.cos(el_r) * direction + np.sin(el_r) * UP)

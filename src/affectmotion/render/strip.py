@@ -124,7 +124,6 @@ def strip_layout(
     el = np.radians(elevation)
     eye = np.array([0.0, np.sin(el), np.cos(el)])
     basis = look_at_basis(eye[None], np.zeros((1, 3)))[0]
-    right, up, fwd = basis
 
     def to_view(p: np.ndarray) -> np.ndarray:
         return p @ basis.T
@@ -257,8 +256,9 @@ def strip_image(
     rows = int(any(numbers)) + int(any(texts))
     font_px = max(10, round(style.font_size * height * 1.1))
     if layout is None:
-        layout = strip_layout(clip, every=every, start=start, height=height, title=bool(title),
-                              style=style)
+        layout = strip_layout(
+            clip, every=every, start=start, height=height, title=bool(title), style=style
+        )
     # Captions (frame number, then the label) go on two staggered rows if they would overlap.
     measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
     fnt = font(font_px)
@@ -279,7 +279,7 @@ def strip_image(
     img = Image.new("RGB", (w * ss, h * ss), style.plain_background)
     draw = ImageDraw.Draw(img)
     fig = clip.figure
-    lw = max(2, round(style.line_width * height * 1.2 * ss))
+    lw = max(2 * ss, round(style.line_width * height * 1.2 * ss))
 
     draw.polygon([tuple(p) for p in (layout.ground_quad * ss).tolist()], fill=style.tile_light)
     for k in range(len(layout.frames)):
@@ -317,8 +317,12 @@ def strip_image(
             tw, _ = text_size(draw, texts[k], fnt)
             draw.text((x - tw / 2, y), texts[k], fill=style.text, font=fnt)
     if title:
-        draw.text((round(0.08 * height * 0.5), round(0.08 * height * 0.4)), title,
-                  fill=style.text, font=fnt)
+        draw.text(
+            (round(0.08 * height * 0.5), round(0.08 * height * 0.4)),
+            title,
+            fill=style.text,
+            font=fnt,
+        )
     if label:
         tw, _ = text_size(draw, label, fnt)
         y = layout.text_top + rows * (2 if stagger else 1) * line_h

@@ -55,7 +55,7 @@ def frame_indices(n_frames: int, clip_fps: float, out_fps: float) -> np.ndarray:
 
 
 @contextlib.contextmanager
-def _temp_path(out: Path):  # noqa: ANN202 - generator context manager
+def _temp_path(out: Path):
     """A temporary file next to ``out`` with the same suffix, renamed over ``out`` on success."""
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
@@ -78,7 +78,7 @@ def write_video(
     progress: bool = True,
     desc: str = "render",
 ) -> Path:
-    """Write ``n_frames`` frames to ``out`` (``.gif`` or ``.mp4``) at ``fps`` and return the path."""
+    """Write ``n_frames`` frames to ``out`` (``.gif`` or ``.mp4``) at ``fps``; returns ``out``."""
     out = Path(out)
     kind = output_kind(out)
     if kind not in ("gif", "mp4"):
@@ -96,7 +96,7 @@ def write_video(
     return out
 
 
-def _write_mp4(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None:  # noqa: ANN001
+def _write_mp4(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None:
     import imageio.v2 as imageio
 
     first = frame(0)
@@ -105,8 +105,15 @@ def _write_mp4(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None: 
         raise ConfigError(f"{out}: MP4 frames need even width and height, got {w}x{h}")
     with _temp_path(out) as tmp:
         writer = imageio.get_writer(
-            str(tmp), format="FFMPEG", mode="I", fps=round(float(fps), 4), codec="libx264",
-            quality=7, pixelformat="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
+            str(tmp),
+            format="FFMPEG",
+            mode="I",
+            fps=round(float(fps), 4),
+            codec="libx264",
+            quality=7,
+            pixelformat="yuv420p",
+            macro_block_size=2,
+            ffmpeg_log_level="error",
             output_params=["-preset", "veryfast"],
         )
         try:
@@ -119,7 +126,7 @@ def _write_mp4(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None: 
             writer.close()
 
 
-def _write_gif(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None:  # noqa: ANN001
+def _write_gif(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None:
     # One palette for the whole GIF, built from the first, middle and last frames, so colours
     # do not flicker and each frame is mapped without re-quantising.
     sample = [frame(k) for k in sorted({0, n_frames // 2, n_frames - 1})]
@@ -136,8 +143,14 @@ def _write_gif(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None: 
     duration = max(20, round(1000.0 / fps))  # browsers treat delays under 20 ms as 100 ms
     with atomic_write(out, "wb") as f:
         frames[0].save(
-            f, format="GIF", save_all=True, append_images=frames[1:], duration=duration, loop=0,
-            optimize=False, disposal=1,
+            f,
+            format="GIF",
+            save_all=True,
+            append_images=frames[1:],
+            duration=duration,
+            loop=0,
+            optimize=False,
+            disposal=1,
         )
 
 
