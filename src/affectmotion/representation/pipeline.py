@@ -5,13 +5,17 @@
 ``transform(motion)`` gives standardised ``(frames, D)`` float32 rows and
 ``inverse_transform(rows)`` gives a motion back, root trajectory integrated.
 
-BVH motions: the *mover* is the first joint whose position channels vary (Bandai: ``Hips`` under a
-static ``joint_Root``; MoDa: the root ``Hips``); it becomes the body-centric root
-(:mod:`~affectmotion.representation.root`); every other joint's rotation becomes an exponential map
-(:mod:`~affectmotion.representation.expmap`); remaining position channels and the mover's
-ancestors' channels are kept as they are. Point clouds: the root point gets the same body-centric
-treatment, with the heading taken from the hip line, and every other point is expressed relative
-to the root in the heading frame.
+BVH motions: the *mover* is the first joint with position channels whose rotation varies (Bandai:
+``Hips`` under ``joint_Root``; MoDa: the root ``Hips``); its world transform (ancestors' motion
+included: a few Bandai files translate ``joint_Root`` instead of ``Hips``) becomes the
+body-centric root (:mod:`~affectmotion.representation.root`); every other joint's rotation becomes
+an exponential map (:mod:`~affectmotion.representation.expmap`); the remaining position channels
+are kept as they are. The mover's ancestors are not part of the body: they are no features, and
+the inverse holds their channels at the values of the first fitted frame, so body joints come back
+exactly while an ancestor that moved in the original stays put.
+
+Point clouds: the root point gets the same body-centric treatment, with the heading taken from the
+hip line, and every other point is expressed relative to the root in the heading frame.
 """
 
 from __future__ import annotations
@@ -113,8 +117,13 @@ class Representation:
         with_pos = [j for j in range(sk.n_joints) if sk.position_columns(j)]
         if not with_pos:
             raise ConfigError("the skeleton has no position channels: nothing carries the root")
+        # The mover is the first joint with position channels whose rotation varies (Bandai:
+        # Hips, even in the few files where the static-looking joint_Root carries the forward
+        # translation; MoDa: the root Hips). Its ancestors' motion is folded into the mover's
+        # world transform, so the root features are body-centric whichever joint translates.
+        rotating = [j for j in with_pos if moving[sk.rotation_columns(j)].any()]
         varying = [j for j in with_pos if moving[sk.position_columns(j)].any()]
-        mover = varying[0] if varying else with_pos[0]
+        mover = rotating[0] if rotating else varying[0] if varying else with_pos[0]
         if not sk.rotation_order(mover):
             raise ConfigError(f"root joint {sk.names[mover]!r} has no rotation channels")
         ancestors = []
@@ -129,14 +138,16 @@ class Representation:
             for j in range(sk.n_joints)
             if j != mover and j not in ancestors and sk.rotation_order(j)
         ]
-        # raw channels kept as they are: ancestors' channels and other joints' positions
+        # the ancestors' channels are not features: the inverse holds them at these values
+        anc_cols = sorted(
+            c for a in ancestors for c in sk.rotation_columns(a) + sk.position_columns(a)
+        )
+        self.ancestor_cols_ = anc_cols
+        self.ancestor_values_ = motions[0].values[0, anc_cols].copy()
+        # raw channels kept as they are: the other joints' position channels
         raw_cols: list[int] = []
         for j in range(sk.n_joints):
-            if j == mover:
-                continue
-            if j in ancestors:
-                raw_cols += sk.rotation_columns(j) + sk.position_columns(j)
-            else:
+            if j != mover and j not in ancestors:
                 raw_cols += sk.position_columns(j)
         self.raw_cols_ = sorted(raw_cols)
 
@@ -242,6 +253,7 @@ class Representation:
         values = np.zeros((n, sk.n_channels))
         n_rot = 3 * len(self.rot_joints_)
         values[:, self.raw_cols_] = raw[:, 7 + n_rot :]
+        values[:, self.ancestor_cols_] = self.ancestor_values_
         # the mover's world transform, then its local channels under the (constant) ancestors
         r_world = yaw_matrices(psi) @ expmap_to_matrices(raw[:, 4:7])
         x_world = np.stack([ground[:, 0], height, ground[:, 1]], axis=1)
@@ -273,6 +285,8 @@ class Representation:
             "mean": self.mean_,
             "std": self.std_,
         }
+        if self.kind_ == "bvh":
+            arrays["ancestor_values"] = self.ancestor_values_
         meta: dict = {
             "version": STATE_VERSION,
             "kind": self.kind_,
@@ -293,6 +307,7 @@ class Representation:
                 ancestors=self.ancestors_,
                 rot_joints=self.rot_joints_,
                 raw_cols=self.raw_cols_,
+                ancestor_cols=self.ancestor_cols_,
             )
         return arrays, meta
 
@@ -313,6 +328,11 @@ class Representation:
             rep.ancestors_ = [int(a) for a in meta["ancestors"]]
             rep.rot_joints_ = [int(j) for j in meta["rot_joints"]]
             rep.raw_cols_ = [int(c) for c in meta["raw_cols"]]
+            # states written before ancestors were held fixed keep their channels in raw_cols
+            rep.ancestor_cols_ = [int(c) for c in meta.get("ancestor_cols", [])]
+            rep.ancestor_values_ = np.asarray(
+                arrays.get("ancestor_values", np.zeros(len(rep.ancestor_cols_))), dtype=np.float64
+            )
         rep.keep_ = np.asarray(arrays["keep"]).astype(bool)
         rep.constants_ = np.asarray(arrays["constants"], dtype=np.float64)
         rep.mean_ = np.asarray(arrays["mean"], dtype=np.float64)
