@@ -332,6 +332,12 @@ async def _serve(app: web.Application, host: str, port: int, admin_token: str | 
         manifest = app[MANIFEST]
         print(f"serving study ({len(manifest.clips)} clips) on http://{host}:{bound}/", flush=True)
         print(f"database: {app[STORE].path}", flush=True)
+        if host not in ("127.0.0.1", "localhost", "::1"):
+            print(
+                f"note: listening on {host}: anyone who can reach this address can take "
+                "part; serve over HTTPS (a reverse proxy) for a public study",
+                file=sys.stderr,
+            )
         if admin_token:
             print(
                 f"admin endpoints: /api/admin/ratings.csv /api/admin/analysis.json "
