@@ -102,7 +102,7 @@ class CDResult:
     stats: dict[str, Array]  # positive minus negative statistics, summed over the batch
     v_neg: Array  # (B, D) the mean-field visibles at the end of the chain
     h_neg: Array  # (B, H) hidden probabilities at the end of the chain
-    recon_error: float  # mean over batch and dims of (v - v_neg)^2
+    recon_error: float  # mean over batch and dims of (v - v_1)^2 after the first step
 
 
 def _as_past(past: np.ndarray, order: int, n_visible: int) -> np.ndarray:
@@ -347,6 +347,9 @@ class FCRBM(GibbsModel):
             vk = c.a_hat + ((hs @ Wh) * yF) @ Wv.T
             vFk = vk @ Wv
             h = xp.sigmoid(c.b_hat + (vFk * yF) @ Wh.T)
+            if step == 0:  # reconstruction error after one step, as in Taylor's code
+                d1 = v - vk
+                recon = xp.item(xp.sum(d1 * d1)) / float(d1.shape[0] * d1.shape[1])
         hk = h
 
         hF0, hFk = h0 @ Wh, hk @ Wh
@@ -368,7 +371,6 @@ class FCRBM(GibbsModel):
         }
         if self.config.learn_R:
             stats["R"] = z.T @ (gyF @ P["Wy"].T)
-        recon = xp.item(xp.sum(dv * dv)) / float(dv.shape[0] * dv.shape[1])
         return CDResult(stats=stats, v_neg=vk, h_neg=hk, recon_error=recon)
 
     # -- conversion -----------------------------------------------------------------------------

@@ -1,0 +1,341 @@
+"""``affectmotion train``: fit the representation and train an FCRBM on a corpus.
+
+    affectmotion train --corpus bandai-walk --data DIR --out model.npz [--config paper]
+        [--epochs N] [--hidden 400 --factors 300 --order 6 --cd-steps k] [--resume]
+        [--seed S] [--device cpu|cuda] [--fps 30] [--holdout auto|none|PATTERN...]
+        [--balance/--no-balance]
+
+Settings come from a TOML config (``paper`` by default, ``small`` for smoke runs, or a file);
+flags override it. The model file is a checkpoint written every ``checkpoint_every`` epochs;
+``--resume`` continues an interrupted run from it and ends with the same weights as an
+uninterrupted run. A JSON-lines log (one line per epoch) goes next to it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from affectmotion.errors import ConfigError
+
+# flag -> (section, key) in the config
+_OVERRIDES = {
+    "hidden": ("model", "n_hidden"),
+    "factors": ("model", "n_factors"),
+    "order": ("model", "order"),
+    "learn_R": ("model", "learn_R"),
+    "features": ("model", "n_features"),
+    "epochs": ("train", "epochs"),
+    "cd_steps": ("train", "cd_steps"),
+    "batch_size": ("train", "batch_size"),
+    "balance": ("train", "balance"),
+    "past_noise": ("train", "past_noise_std"),
+    "checkpoint_every": ("train", "checkpoint_every"),
+    "eval_every": ("train", "eval_every"),
+    "fps": ("data", "fps"),
+    "holdout": ("data", "holdout"),
+    "context": ("data", "context"),
+}
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _explicit(args: argparse.Namespace) -> dict[tuple[str, str], Any]:
+    out = {}
+    for flag, where in _OVERRIDES.items():
+        value = getattr(args, flag, None)
+        if value is not None:
+            out[where] = value
+    return out
+
+
+def _run_config(args: argparse.Namespace) -> Any:
+    from affectmotion.model.train import RunConfig, TrainConfig, load_config
+
+    base = load_config(args.config or "paper")
+    model, train, data = dict(base.model), base.train.to_dict(), dict(base.data)
+    sections = {"model": model, "train": train, "data": data}
+    for (section, key), value in _explicit(args).items():
+        sections[section][key] = value
+    return RunConfig(model=model, train=TrainConfig.from_dict(train), data=data)
+
+
+def _log_path(args: argparse.Namespace, out: Path) -> Path:
+    if args.log:
+        return Path(args.log)
+    return out.with_name(out.stem + ".log.jsonl")
+
+
+def _check_resume_overrides(args: argparse.Namespace, stored: dict) -> None:
+    """On --resume only --epochs (and bookkeeping) may change; the rest must match."""
+    allowed = {("train", "epochs"), ("train", "checkpoint_every"), ("train", "eval_every")}
+    for (section, key), value in _explicit(args).items():
+        if (section, key) in allowed:
+            continue
+        old = stored.get(section, {}).get(key)
+        if old != value and not (isinstance(old, list) and list(value) == old):
+            raise ConfigError(
+                f"--resume: {key}={value!r} differs from the run being resumed ({key}={old!r})"
+            )
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from affectmotion.corpus import load_corpus
+    from affectmotion.model.backend import get_backend
+    from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
+    from affectmotion.model.context import ContextCoding
+    from affectmotion.model.data import prepare_data
+    from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+    from affectmotion.model.train import RunConfig, TrainConfig, Trainer
+
+    out = Path(args.out)
+    backend = get_backend(args.backend, args.device)
+    progress = not args.quiet
+    state = None
+    history: list[dict] = []
+    if args.resume:
+        ckpt = load_checkpoint(out, backend)
+        if ckpt.train_state is None:
+            raise ConfigError(f"{out}: this checkpoint holds no training state to resume")
+        stored = ckpt.config
+        _check_resume_overrides(args, stored)
+        train_cfg = dict(stored["train"])
+        for key in ("epochs", "checkpoint_every", "eval_every"):
+            if getattr(args, key, None) is not None:
+                train_cfg[key] = getattr(args, key)
+        run = RunConfig(
+            model=dict(stored["model"]),
+            train=TrainConfig.from_dict(train_cfg),
+            data=dict(stored["data"]),
+        )
+        corpus = args.corpus or ckpt.meta.get("corpus")
+        if args.corpus and args.corpus != ckpt.meta.get("corpus"):
+            raise ConfigError(
+                f"--resume: corpus {args.corpus!r} differs from {ckpt.meta.get('corpus')!r}"
+            )
+        seed = int(stored.get("seed", 0))
+        coding = ckpt.context
+        clips = load_corpus(corpus, args.data, fps=float(run.data.get("fps", 30.0)))
+        heldout_names = list(ckpt.meta.get("heldout_clips", []))
+        prep = prepare_data(
+            clips,
+            coding,
+            int(run.model["order"]),
+            holdout=heldout_names or ["none"],
+            representation=ckpt.representation,
+        )
+        if prep.train_clips != list(ckpt.meta.get("train_clips", [])):
+            raise ConfigError(
+                f"--resume: the corpus {corpus!r} no longer has the clips {out} was trained on"
+            )
+        model = ckpt.model
+        state = ckpt.train_state
+        history = ckpt.history
+        template = dataclasses.replace(ckpt, train_state=None)
+        train_rng = state.make_rng()
+    else:
+        if not args.corpus:
+            raise ConfigError("--corpus NAME is required (unless --resume)")
+        if out.exists() and not args.force:
+            raise ConfigError(
+                f"{out} exists: pass --resume to continue that run or --force to overwrite it"
+            )
+        run = _run_config(args)
+        seed = int(args.seed if args.seed is not None else 0)
+        corpus = args.corpus
+        names = tuple(run.data.get("context", ["valence", "arousal"]))
+        coding = ContextCoding(names=names)
+        t0 = time.perf_counter()
+        clips = load_corpus(
+            corpus, args.data, fps=float(run.data.get("fps", 30.0)), progress=progress
+        )
+        order = int(run.model.get("order", 6))
+        prep = prepare_data(clips, coding, order, holdout=run.data.get("holdout", ["auto"]))
+        rng = np.random.default_rng(seed)
+        mcfg = FCRBMConfig(
+            n_visible=prep.train.n_visible,
+            n_context=coding.n_dims,
+            n_hidden=int(run.model.get("n_hidden", 400)),
+            n_factors=int(run.model.get("n_factors", 300)),
+            order=order,
+            learn_R=bool(run.model.get("learn_R", False)),
+            n_features=run.model.get("n_features"),
+        )
+        model = FCRBM.init(mcfg, rng, backend)
+        seeds = prep.train.seed_windows(int(run.data.get("seeds_per_zone", 16)))
+        template = Checkpoint(
+            model=model,
+            representation=prep.representation,
+            seeds=seeds,
+            context=coding,
+            config={**run.to_dict(), "seed": seed},
+            meta={
+                "corpus": corpus,
+                "train_clips": prep.train_clips,
+                "heldout_clips": prep.heldout_clips,
+                "unlabelled_clips": prep.unlabelled,
+                "zone_frames": prep.train.zone_counts(),
+                "prepare_seconds": time.perf_counter() - t0,
+            },
+        )
+        state = None
+        # the Trainer continues with the generator that initialised the weights
+        train_rng = rng
+    cfg: TrainConfig = run.train
+    if progress:
+        held = prep.heldout.n_frames if prep.heldout is not None else 0
+        print(
+            f"training on {prep.train.n_frames} frames of {len(prep.train_clips)} clips "
+            f"(D={prep.train.n_visible}, zones {prep.train.zone_counts()}), "
+            f"held out {held} frames of {len(prep.heldout_clips)} clips; "
+            f"{cfg.epochs} epochs, CD-{cfg.cd_steps}, backend {backend.name}/{backend.device}",
+            file=sys.stderr,
+        )
+    trainer = Trainer(
+        model,
+        prep.train,
+        cfg,
+        train_rng,
+        heldout=prep.heldout,
+        checkpoint_path=out,
+        template=template,
+        log_path=_log_path(args, out),
+        state=state,
+        history=history,
+        progress=progress,
+    )
+    result = trainer.run()
+    last = result.history[-1] if result.history else {}
+    summary = f"{out}: {result.epochs_done} epochs"
+    if "recon_error" in last:
+        summary += f", reconstruction error {last['recon_error']:.4f}"
+    evals = [h for h in result.history if "heldout_one_step" in h]
+    if evals:
+        e = evals[-1]
+        summary += (
+            f", held-out one-step error {e['heldout_one_step']:.4f} "
+            f"(repeat-last {e['heldout_repeat_last']:.4f}, epoch {e['epoch']})"
+        )
+    print(summary)
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="train an FCRBM on a corpus",
+        description="Fit the representation on a corpus and train an FCRBM by contrastive "
+        "divergence. Settings come from --config (default: the paper's, 'paper'; 'small' for "
+        "quick runs; or a TOML file); flags override them. The model file is a checkpoint, "
+        "rewritten every checkpoint_every epochs; --resume continues an interrupted run.",
+    )
+    p.add_argument("--corpus", metavar="NAME", help="bandai-walk, bandai-all, moda-bvh, ...")
+    p.add_argument("--data", metavar="DIR", default=None, help="data root")
+    p.add_argument("--out", metavar="MODEL", required=True, help="checkpoint file to write")
+    p.add_argument(
+        "--config", metavar="FILE", default=None, help="paper (default), small, or a .toml"
+    )
+    p.add_argument("--epochs", type=_non_negative_int, default=None)
+    p.add_argument("--hidden", type=_positive_int, default=None, help="hidden units H")
+    p.add_argument("--factors", type=_positive_int, default=None, help="factors F")
+    p.add_argument("--order", type=_positive_int, default=None, help="past frames N")
+    p.add_argument("--cd-steps", dest="cd_steps", type=_positive_int, default=None)
+    p.add_argument("--batch-size", dest="batch_size", type=_positive_int, default=None)
+    p.add_argument(
+        "--learn-R",
+        dest="learn_R",
+        action="store_true",
+        default=None,
+        help="learn features y = z R instead of y = z",
+    )
+    p.add_argument("--features", type=_positive_int, default=None, help="Fy with --learn-R")
+    p.add_argument(
+        "--past-noise",
+        dest="past_noise",
+        type=_non_negative_float,
+        default=None,
+        help="std of the noise added to the past in training (paper: 1)",
+    )
+    p.add_argument("--checkpoint-every", dest="checkpoint_every", type=_non_negative_int)
+    p.add_argument("--eval-every", dest="eval_every", type=_non_negative_int)
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    p.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
+    p.add_argument(
+        "--backend",
+        choices=["numpy", "torch"],
+        default=None,
+        help="numpy (default on cpu) or torch (implied by --device cuda)",
+    )
+    p.add_argument("--fps", type=_positive_float, default=None, help="resample to this rate")
+    p.add_argument(
+        "--holdout",
+        nargs="+",
+        metavar="PATTERN",
+        default=None,
+        help="held-out clips: auto (default), none, or clip-name/group patterns",
+    )
+    p.add_argument(
+        "--context",
+        nargs="+",
+        metavar="LABEL",
+        default=None,
+        help="context labels (default: valence arousal)",
+    )
+    p.add_argument(
+        "--balance",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="give every affect zone the same share of an epoch (default on)",
+    )
+    p.add_argument(
+        "--log", metavar="FILE", default=None, help="JSON-lines log (default MODEL.log.jsonl)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary on stderr")
+    p.set_defaults(func=cmd_train)
