@@ -100,7 +100,18 @@ class FrameRenderer:
         w, h = self.size
         self._big = (w * self.ss, h * self.ss)
         self._lw = max(2 * self.ss, round(self.style.line_width * h * self.ss))
+        # With the default follow camera the view is rigidly attached to the figure's smoothed
+        # track, so anything laid out around that track (sky, the dark fading disc under the
+        # tiles) looks the same in every frame and is drawn once into the background.
+        cam = self.camera
+        self._rigid = (
+            cam.target is not None
+            and np.allclose(cam.eye - cam.target, (cam.eye - cam.target)[0], atol=1e-9)
+            and np.allclose(cam.basis, cam.basis[0], atol=1e-12)
+        )
         self._background = self._make_background()
+        if self.ground and self._rigid:
+            self._draw_near_dark(ImageDraw.Draw(self._background), 0, self._ground_centre(0))
         # Project the whole clip at once: joints, head centres and (for shadows) ground points.
         world = self.figure.world
         self._px, self._depth = self.camera.project(world)
@@ -165,15 +176,19 @@ class FrameRenderer:
             return float(self._big[1])
         return float(px[0, 1]) * self.ss
 
+    def _ground_centre(self, i: int) -> np.ndarray:
+        """The ground point under what camera ``i`` looks at: the tiled disc's centre."""
+        cam = self.camera
+        if cam.target is not None:
+            return cam.target[i] * np.array([1.0, 0.0, 1.0])
+        fwd = cam.basis[i, 2]  # where the view ray meets the ground
+        eye = cam.eye[i]
+        return eye + fwd * (-eye[1] / fwd[1]) if fwd[1] < -1e-6 else eye * np.array([1.0, 0, 1])
+
     def _draw_tiles(self, draw: ImageDraw.ImageDraw, i: int) -> None:
         st = self.style
         cam = self.camera
-        if cam.target is not None:
-            centre = cam.target[i] * np.array([1.0, 0.0, 1.0])
-        else:  # where the view ray meets the ground
-            fwd = cam.basis[i, 2]
-            eye = cam.eye[i]
-            centre = eye + fwd * (-eye[1] / fwd[1]) if fwd[1] < -1e-6 else eye * [1.0, 0.0, 1.0]
+        centre = self._ground_centre(i)
         ts = st.tile_size
         r = st.ground_radius
         x0 = np.floor((centre[0] - r) / ts).astype(int)
@@ -218,25 +233,19 @@ class FrameRenderer:
         fog = np.clip((dist - st.fog_start) / max(r - st.fog_start, 1e-6), 0.0, 1.0)
         base = np.array(st.ground, dtype=np.float64)
         light_c = np.array(st.tile_light, dtype=np.float64)
-        dark_c = np.array(st.tile_dark, dtype=np.float64)
-        # Light tiles get the light colour; the base shows through elsewhere, so the gaps must
-        # look dark nearby: draw one dark quad under the near ground first.
-        self._draw_near_dark(draw, i, centre, dark_c, base)
+        # Only light tiles are drawn; the dark ones are the disc below them showing through.
+        if not self._rigid:
+            self._draw_near_dark(draw, i, centre)
         cols = ((1 - fog)[:, None] * light_c + fog[:, None] * base).astype(int)
         for k in np.flatnonzero(on_screen):
             poly = list(zip(px[k].tolist(), py[k].tolist(), strict=True))
             draw.polygon(poly, fill=tuple(cols[k].tolist()))
 
-    def _draw_near_dark(
-        self,
-        draw: ImageDraw.ImageDraw,
-        i: int,
-        centre: np.ndarray,
-        dark: np.ndarray,
-        base: np.ndarray,
-    ) -> None:
+    def _draw_near_dark(self, draw: ImageDraw.ImageDraw, i: int, centre: np.ndarray) -> None:
         """Concentric ground rings from the base colour (far) to the dark tile colour (near)."""
         st = self.style
+        dark = np.array(st.tile_dark, dtype=np.float64)
+        base = np.array(st.ground, dtype=np.float64)
         cam = self.camera
         rings = 6
         ang = np.linspace(0, 2 * np.pi, 48, endpoint=False)
