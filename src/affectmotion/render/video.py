@@ -54,6 +54,14 @@ def frame_indices(n_frames: int, clip_fps: float, out_fps: float) -> np.ndarray:
     return np.minimum(idx, n_frames - 1)
 
 
+def _readable(path: Path) -> None:
+    """Give a finished output the usual permissions (temporary files are created 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    with contextlib.suppress(OSError):
+        os.chmod(path, 0o666 & ~umask)
+
+
 @contextlib.contextmanager
 def _temp_path(out: Path):
     """A temporary file next to ``out`` with the same suffix, renamed over ``out`` on success."""
@@ -62,6 +70,7 @@ def _temp_path(out: Path):
     os.close(fd)
     try:
         yield Path(tmp)
+        _readable(Path(tmp))
         os.replace(tmp, out)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -152,6 +161,7 @@ def _write_gif(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None:
             optimize=False,
             disposal=1,
         )
+    _readable(out)
 
 
 def write_png(out: str | Path, image: Image.Image) -> Path:
@@ -159,4 +169,5 @@ def write_png(out: str | Path, image: Image.Image) -> Path:
     out = Path(out)
     with atomic_write(out, "wb") as f:
         image.save(f, format="PNG", optimize=False)
+    _readable(out)
     return out
