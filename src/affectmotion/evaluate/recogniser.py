@@ -122,8 +122,8 @@ def group_folds(
 ) -> np.ndarray:
     """Fold index per sample such that all samples of a group share a fold.
 
-    With ``strata`` (e.g. the zone of each sample), the groups of each stratum are dealt to the
-    folds in turn, so that every fold sees every stratum where there are enough groups.
+    With ``strata`` (e.g. the zone of each sample), groups with the same set of strata are dealt
+    to the folds in turn, so that every stratum is spread over as many folds as it has groups.
     """
     groups = np.asarray([str(g) for g in groups])
     uniq = list(dict.fromkeys(groups.tolist()))
@@ -133,10 +133,11 @@ def group_folds(
     if strata is None:
         stratum_of = dict.fromkeys(uniq, "")
     else:
-        strata_arr = np.asarray([str(s) for s in strata])
-        stratum_of = {}
-        for g, s in zip(groups, strata_arr, strict=True):
-            stratum_of.setdefault(g, s)
+        members_of: dict[str, set[str]] = {}
+        for g, s in zip(groups, strata, strict=True):
+            members_of.setdefault(g, set()).add(str(s))
+        # a group holding several strata (a take of every style) is stratified by its set
+        stratum_of = {g: "+".join(sorted(m)) for g, m in members_of.items()}
     fold_of: dict[str, int] = {}
     nxt = int(rng.integers(n_folds))
     for s in sorted(set(stratum_of.values())):

@@ -433,8 +433,8 @@ def _generic_roles(names: list[str], parents: np.ndarray) -> tuple[dict[str, int
     for side in SIDES:
         arm_points |= set(_ancestors(parents, idx[f"shoulder_{side}"]))
         arm_points |= set(_descendants(parents, idx[f"shoulder_{side}"]))
-    necks = [j for j in above_chest if "neck" in parts[j] and j not in arm_points]
-    heads = [j for j in [idx["chest"], *above_chest] if "head" in parts[j] and not ends[j]]
+    necks = [j for j in above_chest if "neck" in "".join(parts[j]) and j not in arm_points]
+    heads = [j for j in [idx["chest"], *above_chest] if "head" in "".join(parts[j]) and not ends[j]]
     heads = [j for j in heads if j not in arm_points]
     if not heads:
         raise RoleNotFoundError(
