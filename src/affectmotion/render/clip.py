@@ -276,8 +276,8 @@ def analyse_figure(clip: RenderClip) -> Figure:
             continue
         if float(length.max() - length.min()) > max(0.3 * med, 0.1):
             continue
-        if parents[par] < 0 and med > 0.4:
-            continue
+        if parents[par] < 0 and med > 0.4 and np.ptp(world[:, par], axis=0).max() < 1e-9:
+            continue  # a static helper root far from its child (Bandai's joint_Root)
         bones.append((par, child))
         lengths.append(med)
     if not bones:
