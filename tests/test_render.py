@@ -358,3 +358,25 @@ def test_cli_renders_and_reports_errors_in_one_line(tmp_path: Path, data_root: P
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and ".webm" in proc.stderr
     assert issubclass(ConfigError, AffectMotionError)
+
+
+def test_cli_video_options_and_label_files(tmp_path: Path, data_root: Path, capsys):
+    walk = str(data_root / WALK)
+    out = tmp_path / "half.gif"
+    args = ["render", walk, "--out", str(out), "--frames", "30", "--fps", "15", "--size", "160x120"]
+    assert main([*args, "--quiet", "--view", "side"]) == 0
+    assert iio.imread(out, index=None).shape[:3] == (15, 120, 160)  # 1 s of motion at 15 fps
+    n = read_bvh(data_root / WALK).n_frames
+    labels = tmp_path / "affect.csv"
+    v = np.linspace(-1, 1, n)
+    labels.write_text("valence,arousal\n" + "".join(f"{x:.3f},0.5\n" for x in v))
+    plain, labelled = tmp_path / "plain.png", tmp_path / "labelled.png"
+    assert main(["render", walk, "--out", str(plain), "--frames", "64"]) == 0
+    assert (
+        main(["render", walk, "--out", str(labelled), "--frames", "64", "--labels", str(labels)])
+        == 0
+    )
+    assert Image.open(labelled).size[1] > Image.open(plain).size[1]
+    labels.write_text("valence,arousal\n0,0\n")
+    assert main(["render", walk, "--out", str(labelled), "--labels", str(labels)]) == 2
+    assert "label rows" in capsys.readouterr().err
