@@ -252,14 +252,16 @@ class FootSkate:
 
 
 def foot_skating(
-    body: Body, contact_height: float = 0.025, speed: float = 0.5, points: str = "toe"
+    body: Body, contact_height: float = 0.01, speed: float = 0.5, points: str = "toe"
 ) -> FootSkate:
     """Foot-skating figures of a body.
 
     A foot point (``points``: ``"toe"``, the ball of the foot, or ``"ankle"``) is in contact when
     it is less than ``contact_height`` metres above its planted height (its 5th height percentile
     in the clip); it skates when its horizontal speed then exceeds ``speed`` m/s (0.5 m/s is
-    GMD's 2.5 cm per frame at 20 fps).
+    GMD's 2.5 cm per frame at 20 fps). The swing foot passes within 2-3 cm of the floor in the
+    Bandai walks, so a 1 cm band is used: recorded walks then score about 0.02 (at 2.5 cm they
+    score about 0.1, mostly swing frames miscounted as contact).
     """
     if points not in ("toe", "ankle"):
         raise ConfigError(f"foot points must be 'toe' or 'ankle', not {points!r}")
