@@ -70,7 +70,29 @@ def continuous_euler(rot: Rotation, order: str, reference: np.ndarray | None = N
     are walked one by one choosing the representative nearest the previous frame.
     ``reference`` is the triple the first frame should stay near.
     """
-    base = rot.as_euler(order, degrees=True).reshape(-1, 3)
+    return _continuous(rot.as_euler(order, degrees=True).reshape(-1, 3), order, reference)
+
+
+def continuous_euler_matrices(
+    mats: np.ndarray, order: str, reference: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`continuous_euler` of ``(F, J, 3, 3)`` matrices, one conversion for all joints.
+
+    Returns ``(F, J, 3)`` degrees; ``reference`` (``(J, 3)``) is what the first frame stays near.
+    """
+    n_frames, n_joints = mats.shape[:2]
+    base = Rotation.from_matrix(mats.reshape(-1, 3, 3)).as_euler(order, degrees=True)
+    base = base.reshape(n_frames, n_joints, 3)
+    out = np.empty_like(base)
+    for j in range(n_joints):
+        ref = None if reference is None else reference[j]
+        out[:, j] = _continuous(base[:, j], order, ref)
+    return out
+
+
+def _continuous(base: np.ndarray, order: str, reference: np.ndarray | None) -> np.ndarray:
+    """The flip-free path through the Euler triples ``base`` (``(F, 3)`` degrees)."""
+    base = np.array(base, dtype=np.float64, copy=True)
     proper = order[0] == order[2]
 
     def twin(e: np.ndarray) -> np.ndarray:

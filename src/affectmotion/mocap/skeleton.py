@@ -14,6 +14,7 @@ Conventions (the ones Blender and three.js use when they import BVH):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,22 @@ from affectmotion.mocap.rotations import euler_matrices
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 VALID_CHANNELS = POSITION_CHANNELS + ROTATION_CHANNELS
+
+
+@lru_cache(maxsize=256)
+def _layout(channels: tuple[tuple[str, ...], ...]) -> tuple:
+    """Per-joint column bookkeeping, computed once per distinct channel layout:
+    ``(starts, rotation orders, rotation columns, XYZ position columns)``."""
+    starts, orders, rot_cols, pos_cols = [], [], [], []
+    col = 0
+    for chans in channels:
+        starts.append(col)
+        orders.append("".join(c[0] for c in chans if c in ROTATION_CHANNELS))
+        rot_cols.append(tuple(col + i for i, c in enumerate(chans) if c in ROTATION_CHANNELS))
+        has_pos = any(c in POSITION_CHANNELS for c in chans)
+        pos_cols.append(tuple(col + chans.index(c) for c in POSITION_CHANNELS) if has_pos else ())
+        col += len(chans)
+    return tuple(starts), tuple(orders), tuple(rot_cols), tuple(pos_cols)
 
 
 @dataclass
@@ -69,6 +86,11 @@ class Skeleton:
             bad = [c for c in chans if c not in VALID_CHANNELS]
             if bad or len(set(chans)) != len(chans):
                 raise ValueError(f"joint {self.names[j]!r}: bad channel list {chans}")
+            if 0 < sum(c in POSITION_CHANNELS for c in chans) < 3:
+                raise ValueError(
+                    f"joint {self.names[j]!r}: needs all three position channels or none, "
+                    f"got {' '.join(chans)}"
+                )
 
     # -- channel bookkeeping -------------------------------------------------------------------
     @property
@@ -87,24 +109,18 @@ class Skeleton:
 
     def channel_start(self) -> np.ndarray:
         """``(J,)`` first column of each joint's channels."""
-        sizes = np.array([len(c) for c in self.channels], dtype=np.int64)
-        return np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        return np.array(_layout(tuple(self.channels))[0], dtype=np.int64)
 
     def rotation_order(self, joint: int) -> str:
         """Intrinsic Euler order of a joint's rotation channels, e.g. ``'ZXY'`` ('' if none)."""
-        return "".join(c[0] for c in self.channels[joint] if c in ROTATION_CHANNELS)
+        return _layout(tuple(self.channels))[1][joint]
 
     def rotation_columns(self, joint: int) -> list[int]:
-        start = int(self.channel_start()[joint])
-        return [start + i for i, c in enumerate(self.channels[joint]) if c in ROTATION_CHANNELS]
+        return list(_layout(tuple(self.channels))[2][joint])
 
     def position_columns(self, joint: int) -> list[int]:
         """Columns of X, Y, Z position channels, in X, Y, Z order (empty if the joint has none)."""
-        start = int(self.channel_start()[joint])
-        chans = self.channels[joint]
-        if not any(c in POSITION_CHANNELS for c in chans):
-            return []
-        return [start + chans.index(c) for c in POSITION_CHANNELS]
+        return list(_layout(tuple(self.channels))[3][joint])
 
     def index(self, name: str) -> int:
         try:

@@ -27,7 +27,7 @@ from scipy.spatial.transform import Rotation
 
 from affectmotion.errors import ConfigError
 from affectmotion.mocap.positions import PointMotion
-from affectmotion.mocap.rotations import continuous_euler
+from affectmotion.mocap.rotations import continuous_euler, continuous_euler_matrices
 from affectmotion.mocap.skeleton import Motion, Skeleton
 from affectmotion.representation.expmap import expmap_to_matrices, matrices_to_expmap
 from affectmotion.representation.root import (
@@ -267,8 +267,14 @@ class Representation:
         values[:, sk.position_columns(self.mover_)] = x_local
         self._write_euler(values, sk, self.mover_, r_local)
         local = expmap_to_matrices(raw[:, 7 : 7 + n_rot].reshape(n, -1, 3))
+        # one batched conversion per rotation order
+        by_order: dict[str, list[int]] = {}
         for k, j in enumerate(self.rot_joints_):
-            self._write_euler(values, sk, j, local[:, k])
+            by_order.setdefault(sk.rotation_order(j), []).append(k)
+        for order, ks in by_order.items():
+            angles = continuous_euler_matrices(local[:, ks], order)
+            for i, k in enumerate(ks):
+                values[:, sk.rotation_columns(self.rot_joints_[k])] = angles[:, i]
         return Motion(sk, values, self.fps_, name)
 
     @staticmethod
