@@ -1,0 +1,317 @@
+"""The invertible representation on the real clips: BVH/CSV -> rows -> motion reproduces every
+joint at every frame (root trajectory included), rows -> motion -> rows is the identity, exp maps
+are continuous, the MoDa BVH clips keep the paper's 52 dimensions."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from affectmotion.errors import ConfigError
+from affectmotion.mocap.positions import PointMotion
+from affectmotion.mocap.resample import resample
+from affectmotion.representation import Representation, RootStart
+from affectmotion.representation.expmap import matrices_to_expmap
+
+TOL_CM = 0.1  # the issue's bound, in file units (Bandai: cm; MoDa: the file's units)
+
+
+@pytest.fixture(scope="module")
+def bandai_walk(all_bvh, bandai_walk_paths):
+    return [all_bvh[p] for p in bandai_walk_paths]
+
+
+@pytest.fixture(scope="module")
+def moda_bvh(all_bvh, moda_bvh_paths):
+    return [all_bvh[p] for p in moda_bvh_paths]
+
+
+@pytest.fixture(scope="module")
+def bandai_rep(bandai_walk):
+    return Representation().fit(bandai_walk)
+
+
+def _ancestors(rep: Representation) -> list[int]:
+    return list(rep.ancestors_)
+
+
+def _bvh_error(rep: Representation, m, restored) -> tuple[float, np.ndarray]:
+    """Max error over body points (every joint and end site except the mover's ancestors, which
+    the representation holds fixed), and the per-frame max over all points."""
+    orig, back = m.positions(True), restored.positions(True)
+    err = np.linalg.norm(orig - back, axis=-1)  # (F, P)
+    body = np.setdiff1d(np.arange(err.shape[1]), _ancestors(rep))
+    return float(err[:, body].max()), err.max(axis=1)
+
+
+def _check_bvh_roundtrip(rep: Representation, m, *, own_skeleton: bool) -> float:
+    rows = rep.transform(m)
+    assert rows.dtype == np.float32 and rows.shape == (m.n_frames, rep.n_dims_)
+    restored = rep.inverse_transform(
+        rows, start=rep.root_start(m), skeleton=m.skeleton if own_skeleton else None
+    )
+    assert restored.n_frames == m.n_frames and restored.fps == m.fps
+    body_err, per_frame = _bvh_error(rep, m, restored)
+    assert body_err < TOL_CM, f"{m.name}: joints off by {body_err} after the round trip"
+    anc_cols = [c for a in _ancestors(rep) for c in m.skeleton.position_columns(a)]
+    if anc_cols and np.ptp(m.values[:, anc_cols], axis=0).max() == 0:
+        # a static ancestor (joint_Root in almost every Bandai file) comes back exactly too
+        assert per_frame.max() < TOL_CM, m.name
+    return body_err
+
+
+def test_bandai_walk_roundtrip_fitted_per_clip(bandai_walk):
+    worst = max(
+        _check_bvh_roundtrip(Representation().fit([m]), m, own_skeleton=False) for m in bandai_walk
+    )
+    assert worst < 1e-3  # float32 rows: in practice ~1e-5 cm
+
+
+def test_bandai_walk_roundtrip_fitted_on_all(bandai_rep, bandai_walk):
+    worst = max(_check_bvh_roundtrip(bandai_rep, m, own_skeleton=True) for m in bandai_walk)
+    assert worst < 1e-2
+
+
+def test_bandai_walk_is_body_centric(bandai_rep, bandai_walk):
+    """The root features exist and the absolute Hips position is not an input, even though a few
+    files translate joint_Root instead of Hips."""
+    names = bandai_rep.dim_names_
+    for root in ("root.heading_delta", "root.velocity.side", "root.velocity.forward"):
+        assert root in names
+    assert "root.height" in names and "root.tilt.x" in names and "root.tilt.z" in names
+    assert not any(n.startswith(("Hips.", "joint_Root.")) for n in names), names
+    assert "LowerLeg_L.expmap.y" in names
+    assert bandai_rep.n_dims_ == len(names) == len(set(names))
+    expmaps = [n for n in names if ".expmap." in n]
+    assert len(expmaps) == 60  # 20 joints below Hips x 3
+    # the forward velocity is positive: every clip walks forward in its own heading frame
+    k = names.index("root.velocity.forward")
+    for m in bandai_walk[::20]:
+        rows = bandai_rep.transform(m)
+        fwd = rows[:, k] * bandai_rep.std_[k] + bandai_rep.mean_[k]
+        assert np.median(fwd) > 0.5, m.name  # cm per frame at 30 fps
+
+
+def test_standardised_rows(bandai_rep, bandai_walk):
+    rows = np.concatenate([bandai_rep.transform(m) for m in bandai_walk])
+    big = bandai_rep.std_ > 10 * bandai_rep.std_floor
+    np.testing.assert_allclose(rows.mean(axis=0), 0.0, atol=1e-3)
+    np.testing.assert_allclose(rows.std(axis=0)[big], 1.0, atol=1e-3)
+
+
+def test_moda_bvh_roundtrip(moda_bvh):
+    rep_all = Representation().fit(moda_bvh)
+    for m in moda_bvh:
+        assert _check_bvh_roundtrip(Representation().fit([m]), m, own_skeleton=False) < 1e-3
+        # two actors with different bone lengths: the inverse takes each clip's own skeleton
+        assert _check_bvh_roundtrip(rep_all, m, own_skeleton=True) < 1e-3
+    lengths = {tuple(np.round(m.skeleton.bone_lengths(), 3)) for m in moda_bvh}
+    assert len(lengths) == 2
+
+
+def test_moda_bvh_at_30fps_has_the_papers_52_dimensions(moda_bvh):
+    clips = [resample(m, 30.0) for m in moda_bvh]
+    rep = Representation().fit(clips)
+    assert rep.n_dims_ == 52
+    assert len(rep.all_names_) == 73  # 72 channels: 6 root -> 7 body-centric values
+    for m in clips:
+        _check_bvh_roundtrip(rep, m, own_skeleton=True)
+
+
+def test_moda_positions_roundtrip(moda_csv):
+    clips = list(moda_csv.values())
+    rep_all = Representation().fit(clips)
+    assert rep_all.kind_ == "positions"
+    for m in clips:
+        for rep in (Representation().fit([m]), rep_all):
+            back = rep.inverse_transform(rep.transform(m), start=rep.root_start(m))
+            assert isinstance(back, PointMotion) and back.names == m.names
+            err = np.linalg.norm(back.positions - m.positions, axis=-1).max()
+            assert err < 1e-3, f"{m.name}: {err}"
+
+
+def test_inverse_without_start_begins_at_origin_facing_z(bandai_rep, bandai_walk):
+    m = bandai_walk[40]
+    back = bandai_rep.inverse_transform(bandai_rep.transform(m))
+    start = bandai_rep.root_start(back)
+    assert start.heading == pytest.approx(0.0, abs=1e-5)
+    assert (start.x, start.z) == pytest.approx((0.0, 0.0), abs=1e-5)
+    # and the whole trajectory is the original one, moved rigidly
+    shifted = bandai_rep.inverse_transform(bandai_rep.transform(m), start=RootStart(1.0, 50, -20))
+    d_orig = np.linalg.norm(np.diff(back.positions()[:, 1], axis=0), axis=1)
+    d_shift = np.linalg.norm(np.diff(shifted.positions()[:, 1], axis=0), axis=1)
+    np.testing.assert_allclose(d_orig, d_shift, atol=1e-4)
+    assert bandai_rep.root_start(shifted).heading == pytest.approx(1.0, abs=1e-5)
+
+
+# -- inverse then forward: arbitrary rows survive ---------------------------------------------
+
+
+def _arbitrary_bvh_rows(rep: Representation, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Random rows in the representation's domain: heading change below pi, every joint's exp
+    map shorter than pi/2 (so the forward's continuity choice is the one we drew), tilt about the
+    vertical zero (the heading takes it)."""
+    raw = np.tile(rep.constants_, (n, 1))
+    names = rep.all_names_
+    raw[:, 0] = rng.uniform(-0.5, 0.5, n)  # heading change (rad/frame)
+    raw[:, 1:3] = rng.normal(0, 5, (n, 2))  # ground velocity
+    raw[:, 3] = rng.uniform(20, 150, n)  # height
+    joints = sorted({nm.rsplit(".", 2)[0] for nm in names if ".expmap." in nm})
+    for j in [*joints, "root.tilt"]:
+        cols = [
+            names.index(f"{j}.{a}") if j == "root.tilt" else names.index(f"{j}.expmap.{a}")
+            for a in "xyz"
+        ]
+        vec = rng.normal(0, 1, (n, 3))
+        if j == "root.tilt":
+            vec[:, 1] = 0.0
+        vec *= (rng.uniform(0, 1.4, n) / np.linalg.norm(vec, axis=1))[:, None]
+        keep = rep.keep_[cols]
+        raw[:, np.array(cols)[keep]] = vec[:, keep]
+    for k, c in enumerate(np.flatnonzero(rep.keep_)):
+        if ".expmap." not in names[c] and not names[c].startswith("root."):
+            raw[:, c] = rep.mean_[k] + rng.normal(0, 1, n) * rep.std_[k]  # e.g. bone offsets
+    rows = (raw[:, rep.keep_] - rep.mean_) / rep.std_
+    return rows
+
+
+def _assert_rows_survive(rep: Representation, rows: np.ndarray, skeleton=None) -> None:
+    motion = rep.inverse_transform(rows, start=RootStart(0.3, 10.0, -5.0), skeleton=skeleton)
+    again = rep.transform(motion)
+    # frame 0 has no predecessor: its heading/velocity entries repeat frame 1's
+    delta = [
+        k
+        for k, nm in enumerate(rep.dim_names_)
+        if nm in ("root.heading_delta", "root.velocity.side", "root.velocity.forward")
+    ]
+    np.testing.assert_allclose(again[1:], rows[1:], atol=2e-4, rtol=1e-5)
+    rest = np.setdiff1d(np.arange(rows.shape[1]), delta)
+    np.testing.assert_allclose(again[0, rest], rows[0, rest], atol=2e-4, rtol=1e-5)
+    np.testing.assert_allclose(again[0, delta], again[1, delta], atol=1e-5)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_inverse_then_transform_is_identity_bandai(bandai_rep, seed):
+    rng = np.random.default_rng(seed)
+    _assert_rows_survive(bandai_rep, _arbitrary_bvh_rows(bandai_rep, 200, rng))
+
+
+def test_inverse_then_transform_is_identity_moda(moda_bvh):
+    rep = Representation().fit(moda_bvh)
+    rng = np.random.default_rng(5)
+    _assert_rows_survive(rep, _arbitrary_bvh_rows(rep, 300, rng))
+    # with the other actor's bone lengths too
+    _assert_rows_survive(rep, _arbitrary_bvh_rows(rep, 50, rng), skeleton=moda_bvh[-1].skeleton)
+
+
+def test_inverse_then_transform_is_identity_positions(moda_csv):
+    clips = list(moda_csv.values())
+    rep = Representation().fit(clips)
+    rng = np.random.default_rng(3)
+    n = 150
+    rows = rep.transform(clips[2])[:n].astype(np.float64)
+    # arbitrary root motion and arbitrary body points, except the hip line, which defines the
+    # heading and so must lie along the heading frame's side axis, as it does in any real frame
+    names = rep.dim_names_
+    h = names.index("root.heading_delta")
+    rows[:, h] = (rng.uniform(-0.5, 0.5, n) - rep.mean_[h]) / rep.std_[h]
+    pts = [k for k, nm in enumerate(names) if not nm.startswith("root.")]
+    rows[:, pts] += rng.normal(0, 0.5, (n, len(pts)))
+    left, right = (rep.point_names_[i] for i in rep.hip_pair_)
+    lz, rz = names.index(f"{left}.z"), names.index(f"{right}.z")
+    lz_raw = rows[:, lz] * rep.std_[lz] + rep.mean_[lz]
+    rows[:, rz] = (lz_raw - rep.mean_[rz]) / rep.std_[rz]
+    _assert_rows_survive(rep, rows)
+
+
+# -- exp maps are continuous on every shared clip ---------------------------------------------
+
+
+def test_expmaps_continuous_on_every_shared_clip(all_bvh):
+    for path, m in all_bvh.items():
+        local = m.skeleton.local_rotations(m.values)
+        exp = matrices_to_expmap(local)  # (F, J, 3)
+        jump = np.linalg.norm(np.diff(exp, axis=0), axis=-1)
+        assert jump.max() < np.pi / 2, (
+            f"{path}: exp map jump {jump.max():.3f} at joint "
+            f"{m.skeleton.names[int(np.argmax(jump.max(axis=0)))]}"
+        )
+        # and they encode the same rotations
+        if path.name.endswith("_001.bvh") or "moda" in path.parts:
+            from affectmotion.representation.expmap import expmap_to_matrices
+
+            np.testing.assert_allclose(expmap_to_matrices(exp), local, atol=1e-9)
+
+
+def test_representation_expmaps_continuous(bandai_rep, bandai_walk, moda_bvh):
+    reps = [(bandai_rep, bandai_walk), (Representation().fit(moda_bvh), moda_bvh)]
+    for rep, clips in reps:
+        names = rep.all_names_
+        groups = sorted({nm.rsplit(".", 2)[0] for nm in names if ".expmap." in nm})
+        triples = [[names.index(f"{g}.expmap.{a}") for a in "xyz"] for g in groups]
+        triples.append([names.index(f"root.tilt.{a}") for a in "xyz"])
+        for m in clips:
+            raw = np.tile(rep.constants_, (m.n_frames, 1))
+            raw[:, rep.keep_] = rep.transform(m) * rep.std_ + rep.mean_
+            for t in triples:
+                jump = np.linalg.norm(np.diff(raw[:, t], axis=0), axis=1)
+                assert jump.max() < np.pi / 2, f"{m.name}: {names[t[0]]} jumps {jump.max()}"
+
+
+def test_expmap_stays_continuous_through_half_turns():
+    """A joint turning steadily from 0 past 180 degrees (to 340): the exp map keeps growing
+    along the same axis instead of flipping to the short way round. (Beyond a full turn the
+    angle wraps; no joint of a body does that, and the root's heading is handled separately.)"""
+    from scipy.spatial.transform import Rotation
+
+    angles = np.linspace(0, np.deg2rad(340), 200)
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    mats = Rotation.from_rotvec(angles[:, None] * axis).as_matrix()
+    exp = matrices_to_expmap(mats)
+    assert np.linalg.norm(np.diff(exp, axis=0), axis=1).max() < 0.1
+    np.testing.assert_allclose(np.linalg.norm(exp, axis=1), angles, atol=1e-9)
+    np.testing.assert_allclose(Rotation.from_rotvec(exp).as_matrix(), mats, atol=1e-9)
+
+
+# -- state, errors ----------------------------------------------------------------------------
+
+
+def test_state_roundtrip_is_json_and_equivalent(bandai_rep, moda_csv, bandai_walk):
+    clip = next(iter(moda_csv.values()))
+    for rep, m in [(bandai_rep, bandai_walk[3]), (Representation().fit([clip]), clip)]:
+        arrays, meta = rep.to_state()
+        meta2 = json.loads(json.dumps(meta))
+        assert all(isinstance(v, np.ndarray) for v in arrays.values())
+        again = Representation.from_state({k: np.array(v) for k, v in arrays.items()}, meta2)
+        assert again.dim_names_ == rep.dim_names_
+        np.testing.assert_array_equal(again.transform(m), rep.transform(m))
+        a = again.inverse_transform(rep.transform(m))
+        b = rep.inverse_transform(rep.transform(m))
+        pa = a.positions if isinstance(a, PointMotion) else a.positions(True)
+        pb = b.positions if isinstance(b, PointMotion) else b.positions(True)
+        np.testing.assert_allclose(pa, pb, atol=1e-9)
+
+
+def test_user_errors(bandai_rep, bandai_walk, moda_bvh, moda_csv):
+    with pytest.raises(ConfigError, match="not fitted"):
+        Representation().transform(bandai_walk[0])
+    with pytest.raises(ConfigError, match="at least one"):
+        Representation().fit([])
+    with pytest.raises(ConfigError, match="resample"):
+        Representation().fit([bandai_walk[0], moda_bvh[0]])
+    with pytest.raises(ConfigError, match="skeleton"):
+        bandai_rep.transform(resample(moda_bvh[0], 30.0))
+    with pytest.raises(ConfigError, match="does not have the skeleton"):
+        bandai_rep.transform(next(iter(moda_csv.values())))
+    with pytest.raises(ConfigError, match="shape"):
+        bandai_rep.inverse_transform(np.zeros((4, bandai_rep.n_dims_ + 1)))
+    rows = np.zeros((4, bandai_rep.n_dims_))
+    rows[2, 3] = np.nan
+    with pytest.raises(ConfigError, match="NaN"):
+        bandai_rep.inverse_transform(rows)
+    with pytest.raises(ConfigError, match="structure"):
+        bandai_rep.inverse_transform(
+            np.zeros((4, bandai_rep.n_dims_)), skeleton=moda_bvh[0].skeleton
+        )
