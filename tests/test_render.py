@@ -380,3 +380,12 @@ def test_cli_video_options_and_label_files(tmp_path: Path, data_root: Path, caps
     labels.write_text("valence,arousal\n0,0\n")
     assert main(["render", walk, "--out", str(labelled), "--labels", str(labels)]) == 2
     assert "label rows" in capsys.readouterr().err
+
+
+def test_corpus_clips_render_with_their_affect_labels(walk):
+    from affectmotion.corpus.clip import Clip
+
+    clip = RenderClip.from_motion(Clip(walk, {"valence": 0.0, "arousal": -1.0}, name="tired"))
+    assert clip.title == "tired" and clip.units_per_metre == 100.0
+    texts = label_texts(clip, np.array([0, 16]))
+    assert texts == ["v=+0.0 a=-1.0"] * 2

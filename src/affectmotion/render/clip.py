@@ -102,8 +102,23 @@ class RenderClip:
         """Build a clip from a BVH ``Motion`` or a ``PointMotion`` (positions and parents).
 
         Units are guessed from the figure's height (see :func:`guess_units_per_metre`) and the
-        up axis from the body's longest per-frame extent, unless given in ``kwargs``.
+        up axis from the body's longest per-frame extent, unless given in ``kwargs``. A corpus
+        ``Clip`` (an object with ``.motion``) is unwrapped: its name becomes the default title
+        and its valence/arousal become per-frame labels, written under frame strips.
         """
+        if hasattr(motion, "motion") and not hasattr(motion, "positions"):
+            labels = getattr(motion, "labels", None) or {}
+            title = title or str(getattr(motion, "name", "") or "")
+            inner = motion.motion  # type: ignore[attr-defined]
+            n = inner.values.shape[0] if hasattr(inner, "values") else len(inner.positions)
+            per_frame = {
+                k: np.full(n, float(labels[k]))
+                for k in ("valence", "arousal")
+                if isinstance(labels.get(k), (int, float))
+            }
+            if per_frame and "labels" not in kwargs:
+                kwargs["labels"] = per_frame
+            return cls.from_motion(inner, title=title, **kwargs)
         if hasattr(motion, "skeleton") and hasattr(motion, "values"):
             skel = motion.skeleton  # type: ignore[attr-defined]
             positions = motion.positions(include_end_sites=True)  # type: ignore[attr-defined]
