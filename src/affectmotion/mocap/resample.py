@@ -32,6 +32,8 @@ def _integer_step(fps_in: float, fps_out: float) -> int | None:
 
 def resample(motion: Motion | PointMotion, fps: float) -> Motion | PointMotion:
     """Return the motion at ``fps`` (the same object if it is already there)."""
+    if not np.isfinite(fps) or fps <= 0:
+        raise ConfigError(f"target fps must be positive, got {fps}")
     if abs(motion.fps - fps) < 1e-9:
         return motion
     step = _integer_step(motion.fps, fps)
