@@ -7,6 +7,7 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from affectmotion.corpus.annotation import read_annotation
@@ -14,7 +15,7 @@ from affectmotion.corpus.clip import Clip, zone_centre
 from affectmotion.corpus.manifest import load_manifest
 from affectmotion.errors import DataNotFoundError
 from affectmotion.mocap.bvh import read_bvh
-from affectmotion.mocap.positions import read_position_csv
+from affectmotion.mocap.positions import PointMotion, read_position_csv
 from affectmotion.mocap.resample import resample
 from affectmotion.paths import find_data_root
 
@@ -80,6 +81,19 @@ def _load_moda_bvh(root: Path, fps: float, progress: bool) -> list[Clip]:
     return clips
 
 
+def _faces_backwards(motion: PointMotion) -> bool:
+    """True when the toes point against the direction of travel (the MoDa position CSVs do: they
+    appear to be stored time-reversed, so the figure would walk backwards)."""
+    names = motion.names
+    pairs = [("LeftToeBase", "Left Foot"), ("RightToeBase", "Right Foot")]
+    if not all(a in names and b in names for a, b in pairs):
+        return False
+    pos = motion.positions
+    toes = sum(pos[:, names.index(a)] - pos[:, names.index(b)] for a, b in pairs)[:, [0, 2]]
+    travel = (pos[-1, 0] - pos[0, 0])[[0, 2]]
+    return float(np.mean(toes @ travel)) < 0.0
+
+
 def _load_moda_positions(root: Path, fps: float, progress: bool) -> list[Clip]:
     folder = _require(root / "moda" / "positions", "MoDa position clips")
     skel = folder / "ECU3.skel"
@@ -89,8 +103,18 @@ def _load_moda_positions(root: Path, fps: float, progress: bool) -> list[Clip]:
         if not m:
             continue
         v, a = zone_centre(m["zone"])
-        labels = {"valence": v, "arousal": a, "actor": m["actor"], "content": "walk"}
-        clips.append(Clip(resample(read_position_csv(p, skel), fps), labels, p.stem, p.stem))
+        motion = read_position_csv(p, skel)
+        reversed_ = _faces_backwards(motion)
+        if reversed_:
+            motion.positions = motion.positions[::-1].copy()
+        labels = {
+            "valence": v,
+            "arousal": a,
+            "actor": m["actor"],
+            "content": "walk",
+            "time_reversed": "yes" if reversed_ else "no",
+        }
+        clips.append(Clip(resample(motion, fps), labels, p.stem, p.stem))
     return clips
 
 
