@@ -112,7 +112,9 @@ def read_point_skeleton(path: str | Path) -> PointSkeleton:
         try:
             adj[i] = [int(c) for c in cells]
         except ValueError:
-            raise MocapFormatError(path, "adjacency values must be 0 or 1", i + 2) from None
+            adj[i] = -1
+        if not np.isin(adj[i], (0, 1)).all():
+            raise MocapFormatError(path, "adjacency values must be 0 or 1", i + 2)
     parents = np.full(p, -1, dtype=np.int64)
     for j in range(p):
         ps = np.flatnonzero(adj[:, j])
@@ -120,8 +122,14 @@ def read_point_skeleton(path: str | Path) -> PointSkeleton:
             raise MocapFormatError(path, f"point {raw[j]!r} has several parents", j + 2)
         if len(ps) == 1:
             parents[j] = ps[0]
-    if parents[0] != -1 or any(not 0 <= parents[j] < j for j in range(1, p)):
-        raise MocapFormatError(path, "points must be listed parents first with one root first")
+    if parents[0] != -1:
+        raise MocapFormatError(path, f"the first point {raw[0]!r} must be the root", 2)
+    for j in range(1, p):
+        if not 0 <= parents[j] < j:
+            why = "has no parent" if parents[j] < 0 else "comes before its parent"
+            raise MocapFormatError(
+                path, f"point {raw[j]!r} {why}: points must be listed parents first", j + 2
+            )
     return PointSkeleton(unique_point_names(raw, parents), parents, raw)
 
 
