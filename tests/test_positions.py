@@ -1,0 +1,270 @@
+"""The MoDa position CSVs and the ECU3.skel bone graph: real files read correctly, written files
+read back, malformed CSV and .skel files rejected with the file and line named."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from affectmotion.errors import MocapFormatError
+from affectmotion.mocap.positions import (
+    PointMotion,
+    read_point_skeleton,
+    read_position_csv,
+    write_position_csv,
+)
+
+README_FRAMES = {
+    "HVHA": 301,
+    "HVLA": 701,
+    "HVNA": 401,
+    "LVHA": 221,
+    "LVLA": 1501,
+    "LVNA": 901,
+    "NVHA": 351,
+    "NVLA": 1101,
+    "NVNA": 801,
+}
+
+
+@pytest.fixture(scope="module")
+def skel_path(data_root):
+    return data_root / "moda/positions/ECU3.skel"
+
+
+def test_skeleton_file(skel_path):
+    sk = read_point_skeleton(skel_path)
+    assert len(sk.names) == len(sk.raw_names) == 34 == len(set(sk.names))
+    assert sk.parents[0] == -1 and (sk.parents[1:] >= 0).all()
+    assert all(sk.parents[j] < j for j in range(1, 34))
+    # the adjacency matrix, read independently: A[i, j] = 1 means i is the parent of j
+    lines = skel_path.read_text().splitlines()
+    adj = np.array([[int(c) for c in ln.split(",")] for ln in lines[1:] if ln.strip()])
+    assert adj.shape == (34, 34) and adj.sum() == 33
+    for j in range(1, 34):
+        assert adj[sk.parents[j], j] == 1
+    named = dict(zip(sk.names, sk.parents, strict=True))
+    assert sk.names[named["LeftLeg"]] == "LeftUpLeg"
+    assert sk.names[named["LeftUpLeg"]] == "Hips"
+    assert sk.names[named["Head"]] == "Neck"
+    assert "Head_end" in sk.names  # 'Site' is named after its parent
+
+
+def test_every_position_csv_reads(moda_csv, skel_path):
+    assert len(moda_csv) == 9
+    for path, m in moda_csv.items():
+        zone = path.stem.rsplit("_", 1)[1]
+        assert m.n_frames == README_FRAMES[zone], path
+        assert m.positions.shape == (m.n_frames, 34, 3)
+        assert m.fps == 120.0 and m.name == path.stem and m.source == path
+        assert np.isfinite(m.positions).all()
+        # against a plain independent read of the numbers
+        raw = np.loadtxt(path, delimiter=",")
+        np.testing.assert_array_equal(m.positions.reshape(len(raw), -1), raw)
+        # explicit .skel path gives the same
+        again = read_position_csv(path, skel_path, fps=100.0)
+        assert again.fps == 100.0
+        np.testing.assert_array_equal(again.positions, m.positions)
+
+
+def test_bone_graph_fits_the_recordings(moda_csv):
+    """Bones of a rigid body keep their length through a recording, and Y is up."""
+    for path, m in moda_csv.items():
+        child = np.arange(1, 34)
+        lengths = np.linalg.norm(m.positions[:, child] - m.positions[:, m.parents[child]], axis=-1)
+        mean = lengths.mean(axis=0)
+        real = mean > 1.0  # zero-length bones (e.g. duplicated hand points) have no shape
+        assert (lengths.std(axis=0)[real] < 0.05 * mean[real]).all(), path
+        head = m.positions[:, m.names.index("Head"), 1]
+        toes = m.positions[:, m.names.index("LeftToeBase"), 1]
+        assert (head > toes + 40).all()  # inches: a standing adult
+
+
+def test_write_then_read(moda_csv, tmp_path, skel_path):
+    for m in list(moda_csv.values())[:3]:
+        out = tmp_path / "x.csv"
+        write_position_csv(out, m)
+        back = read_position_csv(out, skel_path)
+        np.testing.assert_allclose(back.positions, m.positions, atol=1e-5)
+        assert back.names == m.names
+    bad = PointMotion(m.names, m.parents, m.positions[:2].copy(), 120.0)
+    bad.positions[1, 3, 0] = np.inf
+    with pytest.raises(MocapFormatError, match="non-finite"):
+        write_position_csv(tmp_path / "inf.csv", bad)
+    assert not (tmp_path / "inf.csv").exists()
+
+
+# -- malformed CSV files -----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def good_rows(moda_csv) -> list[str]:
+    path = next(iter(moda_csv))
+    return path.read_text().splitlines()[:40]
+
+
+def _csv_cases(rows: list[str]) -> dict[str, tuple[bytes, int, str]]:
+    def join(ls):
+        return ("\n".join(ls) + "\n").encode()
+
+    cases = {}
+    ls = list(rows)
+    ls[9] = ",".join(ls[9].split(",")[:-2])
+    cases["short_row"] = (join(ls), 10, "row has 100 values, expected 102")
+    ls = list(rows)
+    ls[4] = ls[4] + ",1.5"
+    cases["long_row"] = (join(ls), 5, "row has 103 values, expected 102")
+    cases["truncated_mid_row"] = (join([*rows[:20], rows[20][:50]]), 21, "expected 102")
+    ls = list(rows)
+    cells = ls[14].split(",")
+    cells[7] = "1.2.3"
+    ls[14] = ",".join(cells)
+    cases["non_numeric"] = (join(ls), 15, "non-numeric")
+    ls = list(rows)
+    cells = ls[30].split(",")
+    cells[0] = "NaN"
+    ls[30] = ",".join(cells)
+    cases["nan"] = (join(ls), 31, "non-finite")
+    ls = list(rows)
+    ls[2] = ""
+    cases["blank_line_inside"] = (join(ls), 3, "row has 1 values")
+    cases["empty"] = (b"", 1, "empty file")
+    cases["binary"] = (bytes(range(256)) * 10, 1, "binary")
+    cases["header_line"] = (join(["x,y,z", *rows]), 1, "expected 102|non-numeric")
+    return cases
+
+
+CSV_CASES = [
+    "short_row",
+    "long_row",
+    "truncated_mid_row",
+    "non_numeric",
+    "nan",
+    "blank_line_inside",
+    "empty",
+    "binary",
+    "header_line",
+]
+
+
+@pytest.mark.parametrize("case", CSV_CASES)
+def test_malformed_csv(good_rows, skel_path, tmp_path, case):
+    cases = _csv_cases(good_rows)
+    assert sorted(cases) == sorted(CSV_CASES)
+    data, line, pattern = cases[case]
+    path = tmp_path / f"{case}.csv"
+    path.write_bytes(data)
+    with pytest.raises(MocapFormatError, match=pattern) as info:
+        read_position_csv(path, skel_path)
+    assert info.value.path == str(path)
+    assert info.value.line == line, str(info.value)
+
+
+def test_csv_needs_one_skeleton_beside_it(good_rows, tmp_path, skel_path):
+    path = tmp_path / "a.csv"
+    path.write_text("\n".join(good_rows) + "\n")
+    with pytest.raises(MocapFormatError, match="skeleton") as info:
+        read_position_csv(path)
+    assert str(path) in str(info.value)
+    (tmp_path / "one.skel").write_bytes(skel_path.read_bytes())
+    assert read_position_csv(path).n_frames == len(good_rows)
+    (tmp_path / "two.skel").write_bytes(skel_path.read_bytes())
+    with pytest.raises(MocapFormatError, match="several"):
+        read_position_csv(path)
+
+
+# -- malformed .skel files ---------------------------------------------------------------------
+
+
+def _skel_cases(text: str) -> dict[str, tuple[str, int, str]]:
+    lines = text.splitlines()
+    cases: dict[str, tuple[str, int, str]] = {}
+    cases["missing_row"] = ("\n".join(lines[:-1]), 2, "34 names but 33 adjacency rows")
+    ls = list(lines)
+    ls[5] = ls[5] + ",0"
+    cases["long_row"] = ("\n".join(ls), 6, "35 cells, expected 34")
+    ls = list(lines)
+    ls[7] = ls[7].replace("0", "x", 1)
+    cases["non_numeric_cell"] = ("\n".join(ls), 8, "0 or 1")
+    ls = list(lines)
+    ls[7] = ls[7].replace("0", "2", 1)
+    cases["cell_two"] = ("\n".join(ls), 8, "0 or 1")
+    ls = list(lines)
+    # give Spine1 (column 2) a second parent: Hips (row 1)
+    cells = ls[1].split(",")
+    cells[2] = "1"
+    ls[1] = ",".join(cells)
+    cases["two_parents"] = ("\n".join(ls), 4, "several parents")
+    ls = list(lines)
+    # make the last point the parent of Spine (a child listed before its parent)
+    cells = ls[1].split(",")
+    cells[1] = "0"
+    ls[1] = ",".join(cells)
+    cells = ls[34].split(",")
+    cells[1] = "1"
+    ls[34] = ",".join(cells)
+    cases["child_before_parent"] = ("\n".join(ls), 3, "'Spine' comes before its parent")
+    ls = list(lines)
+    cells = ls[1].split(",")
+    cells[1] = "0"
+    ls[1] = ",".join(cells)
+    cases["second_root"] = ("\n".join(ls), 3, "'Spine' has no parent")
+    cases["empty"] = ("", 1, "empty")
+    return cases
+
+
+SKEL_CASES = [
+    "missing_row",
+    "long_row",
+    "non_numeric_cell",
+    "cell_two",
+    "two_parents",
+    "child_before_parent",
+    "second_root",
+    "empty",
+]
+
+
+@pytest.mark.parametrize("case", SKEL_CASES)
+def test_malformed_skel(skel_path, tmp_path, case):
+    cases = _skel_cases(skel_path.read_text())
+    assert sorted(cases) == sorted(SKEL_CASES)
+    text, line, pattern = cases[case]
+    path = tmp_path / f"{case}.skel"
+    path.write_text(text)
+    with pytest.raises(MocapFormatError, match=pattern) as info:
+        read_point_skeleton(path)
+    assert info.value.path == str(path)
+    assert info.value.line == line, str(info.value)
+
+
+def test_binary_skel(tmp_path):
+    path = tmp_path / "bin.skel"
+    path.write_bytes(bytes(range(256)) * 4)
+    with pytest.raises(MocapFormatError) as info:
+        read_point_skeleton(path)
+    assert str(path) in str(info.value)
+
+
+def test_cli_check_bad_csv_and_skel_print_one_line(good_rows, skel_path, tmp_path):
+    bad_csv = tmp_path / "bad.csv"
+    rows = list(good_rows)
+    rows[6] = rows[6].replace(",", ",abc,", 1)
+    bad_csv.write_text("\n".join(rows) + "\n")
+    (tmp_path / "ECU3.skel").write_bytes(skel_path.read_bytes())
+    bad_skel = tmp_path / "other" / "bad.skel"
+    bad_skel.parent.mkdir()
+    bad_skel.write_text("a,b\n0,1\n")
+    for path, line in [(bad_csv, 7), (bad_skel, 2)]:
+        proc = subprocess.run(
+            [sys.executable, "-m", "affectmotion.cli", "data", "check", str(path)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert proc.returncode != 0
+        assert len(proc.stderr.splitlines()) == 1, proc.stderr
+        assert f"{path}:{line}:" in proc.stderr
