@@ -144,7 +144,7 @@ class CRBM(GibbsModel):
         shapes = config.param_shapes()
         if set(params) != set(shapes):
             raise ValueError(f"parameters {sorted(params)} do not match {sorted(shapes)}")
-        self.params = {k: self.xp.asarray(params[k]) for k in shapes}
+        self.params = {k: self.xp.copy(params[k]) for k in shapes}  # updated in place
         for k, shape in shapes.items():
             if tuple(self.params[k].shape) != shape:
                 raise ValueError(f"parameter {k} has shape {tuple(self.params[k].shape)}")

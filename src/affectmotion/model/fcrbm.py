@@ -224,7 +224,7 @@ class FCRBM(GibbsModel):
             raise ValueError(f"parameters {sorted(params)} do not match {sorted(shapes)}")
         self.params: dict[str, Array] = {}
         for name, shape in shapes.items():
-            x = self.xp.asarray(params[name])
+            x = self.xp.copy(params[name])  # training updates it in place
             if tuple(x.shape) != shape:
                 raise ValueError(f"parameter {name} has shape {tuple(x.shape)}, expected {shape}")
             self.params[name] = x

@@ -526,12 +526,14 @@ class Trainer:
                     if cfg.past_noise_std:
                         noise = self.rng.standard_normal(p.shape, dtype=np.float32)
                         p += np.float32(cfg.past_noise_std) * noise
-                    res = self.model.cd_statistics(
-                        xp.asarray(v), xp.asarray(p), xp.asarray(z), self.rng, cfg.cd_steps
-                    )
+                    with np.errstate(over="ignore", invalid="ignore"):  # the guard checks
+                        res = self.model.cd_statistics(
+                            xp.asarray(v), xp.asarray(p), xp.asarray(z), self.rng, cfg.cd_steps
+                        )
                     if not math.isfinite(res.recon_error):
                         raise self._diverged(f"reconstruction error {res.recon_error}")
-                    self._update(res.stats, len(idx), momentum)
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        self._update(res.stats, len(idx), momentum)
                     self.batch += 1
                     self.extra["recon_sum"] += res.recon_error * len(idx)
                     self.extra["recon_frames"] += len(idx)
