@@ -219,9 +219,10 @@ def read_checkpoint_meta(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]
     if not path.is_file():
         raise CheckpointError(f"{path}: no such checkpoint file")
     try:
-        with np.load(path, allow_pickle=False) as f:
-            if not hasattr(f, "files"):
-                raise CheckpointError(f"{path}: not an affectmotion checkpoint (a bare array)")
+        f = np.load(path, allow_pickle=False)
+        if not isinstance(f, np.lib.npyio.NpzFile):
+            raise CheckpointError(f"{path}: not an affectmotion checkpoint (a bare .npy array)")
+        with f:
             arrays = {k: f[k] for k in f.files}
     except CheckpointError:
         raise
