@@ -1,0 +1,141 @@
+"""Writing generated motion: BVH (the training skeleton, at the model's fps), position CSV (the
+MoDa layout) and NPY (the raw model rows).
+
+The root trajectory is integrated from each stream's last seed frame, which sits at the stream's
+start (the origin facing +Z, or where a seed clip ends), so the first generated frame already
+carries its own displacement and Euler angles continue across the seam. Euler angles are
+continuous (no 360-degree flips): :meth:`Representation.inverse_transform` picks, frame after
+frame, the equivalent angles nearest the previous ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from affectmotion.atomic import atomic_write
+from affectmotion.errors import ConfigError
+from affectmotion.mocap.bvh import write_bvh
+from affectmotion.mocap.positions import PointMotion, write_position_csv
+from affectmotion.mocap.skeleton import Motion
+
+FORMATS = {"bvh": ".bvh", "csv": ".csv", "npy": ".npy"}
+
+
+def rows_to_motion(
+    checkpoint: Any,
+    rows: np.ndarray,
+    anchor: np.ndarray | None = None,
+    start: Any = None,
+    name: str = "",
+) -> Motion | PointMotion:
+    """Model rows ``(T, D)`` -> a motion of T frames at the model's fps.
+
+    ``anchor`` (D,) is the frame before the first row (a stream's last seed frame); it is
+    placed at ``start`` (a RootStart; default the origin facing +Z) and dropped, so the rows'
+    root deltas are all integrated. Without an anchor the first row is placed at ``start``."""
+    rep = checkpoint.representation
+    if rep is None:
+        raise ConfigError("this checkpoint has no representation: only --format npy is possible")
+    rows = np.asarray(rows, dtype=np.float32)
+    if anchor is None:
+        return rep.inverse_transform(rows, start=start, name=name)
+    full = np.concatenate([np.asarray(anchor, np.float32)[None], rows], axis=0)
+    m = rep.inverse_transform(full, start=start, name=name)
+    return m.slice(1, m.n_frames)
+
+
+def generation_motions(checkpoint: Any, gen: Any, name: str = "generated") -> list[Any]:
+    """One motion per stream of a :class:`~affectmotion.generate.sampler.Generation`."""
+    out = []
+    for i in range(gen.n_streams):
+        nm = name if gen.n_streams == 1 else f"{name}_{i:03d}"
+        start = gen.starts[i] if gen.starts else None
+        out.append(rows_to_motion(checkpoint, gen.rows[i], gen.seed_rows[i, -1], start, nm))
+    return out
+
+
+def point_motion(motion: Motion | PointMotion) -> PointMotion:
+    """World positions of a motion as a point cloud (BVH: every joint and end site)."""
+    if isinstance(motion, PointMotion):
+        return motion
+    sk = motion.skeleton
+    return PointMotion(
+        sk.point_names(True),
+        sk.point_parents(True),
+        motion.positions(include_end_sites=True),
+        motion.fps,
+        motion.name,
+    )
+
+
+def output_paths(out: str | Path, count: int, fmt: str) -> list[Path]:
+    """Files for ``count`` clips: ``OUT`` itself for one, ``OUT_000``, ``OUT_001`` ... for
+    more, with the format's suffix (a different known suffix on OUT is replaced)."""
+    if fmt not in FORMATS:
+        raise ConfigError(f"unknown format {fmt!r}: use one of {', '.join(FORMATS)}")
+    out = Path(out)
+    suffix = FORMATS[fmt]
+    base = out.with_suffix("") if out.suffix.lower() in FORMATS.values() else out
+    if count == 1:
+        return [base.with_name(base.name + suffix)]
+    width = max(3, len(str(count - 1)))
+    return [base.with_name(f"{base.name}_{i:0{width}d}{suffix}") for i in range(count)]
+
+
+def format_of(path: str | Path, fmt: str | None = None) -> str:
+    """The explicit format, else the one named by the path's suffix, else BVH."""
+    if fmt is not None:
+        if fmt not in FORMATS:
+            raise ConfigError(f"unknown format {fmt!r}: use one of {', '.join(FORMATS)}")
+        return fmt
+    suffix = Path(path).suffix.lower()
+    for name, s in FORMATS.items():
+        if s == suffix:
+            return name
+    return "bvh"
+
+
+def write_rows(path: str | Path, rows: np.ndarray) -> Path:
+    """The raw model rows ``(T, D)`` float32 as ``.npy``, atomically."""
+    rows = np.asarray(rows, dtype=np.float32)
+    with atomic_write(path, "wb") as f:
+        np.save(f, rows, allow_pickle=False)
+    return Path(path)
+
+
+def write_motion(path: str | Path, motion: Motion | PointMotion, fmt: str) -> Path:
+    """Write one motion as ``bvh`` (BVH models only) or ``csv`` (world positions, MoDa layout)."""
+    if fmt == "bvh":
+        if not isinstance(motion, Motion):
+            raise ConfigError(
+                f"{path}: this model generates joint positions, not rotations: "
+                "use --format csv (or npy)"
+            )
+        return write_bvh(path, motion)
+    if fmt == "csv":
+        return write_position_csv(path, point_motion(motion))
+    raise ConfigError(f"{path}: write_motion writes bvh or csv, not {fmt!r}")
+
+
+def export_generation(
+    checkpoint: Any, gen: Any, out: str | Path, fmt: str = "bvh", name: str | None = None
+) -> list[Path]:
+    """Write every stream of a generation to :func:`output_paths` ``(out, n, fmt)``."""
+    paths = output_paths(out, gen.n_streams, fmt)
+    if fmt == "npy":
+        return [write_rows(p, gen.rows[i]) for i, p in enumerate(paths)]
+    motions = generation_motions(checkpoint, gen, name or Path(out).stem)
+    return [write_motion(p, m, fmt) for p, m in zip(paths, motions, strict=True)]
+
+
+def motions_finite(motions: Sequence[Motion | PointMotion]) -> bool:
+    """True when no motion holds a NaN or infinity."""
+    for m in motions:
+        data = m.values if isinstance(m, Motion) else m.positions
+        if not np.all(np.isfinite(data)):
+            return False
+    return True

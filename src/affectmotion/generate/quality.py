@@ -1,0 +1,178 @@
+"""Checks on generated motion against the training data: bounded, walking, moving, controlled.
+
+Everything is measured on joint positions in the *body frame*: the root's ground position is
+subtracted and the heading removed (rotation about +Y), so a figure walking in circles and one
+walking straight compare equally. For point-cloud models the positions are the points.
+
+- walking speed: the root's ground speed (file units per second);
+- joint speed: mean over joints of the body-frame joint speed (units per second);
+- per-second pose variance: in every 1-s window, the variance over frames of the body-frame
+  positions, summed over joints and axes;
+- per-frame change: the largest body-frame displacement of any joint from one frame to the next.
+
+:func:`reference` computes these on training motions (with the body-frame range of every joint);
+:func:`stability` compares a generated motion with it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from affectmotion.mocap.positions import PointMotion
+from affectmotion.mocap.skeleton import Motion
+from affectmotion.representation.root import heading_of_rotations, yaw_matrices
+
+
+def _positions_and_heading(motion: Motion | PointMotion) -> tuple[np.ndarray, np.ndarray, int]:
+    """World positions (F, P, 3), heading (F,) and the root point index."""
+    if isinstance(motion, PointMotion):
+        pos = motion.positions
+        from affectmotion.representation.pipeline import _find_hip_pair, _point_heading
+
+        return pos, _point_heading(pos, _find_hip_pair(motion.names)), 0
+    sk = motion.skeleton
+    rot, pos = sk.world_transforms(motion.values)
+    moving = np.ptp(pos[:, :, [0, 2]], axis=0).sum(axis=1)
+    root = int(np.argmax(moving > 1e-9)) if np.any(moving > 1e-9) else 0
+    psi = np.unwrap(heading_of_rotations(rot[:, root]))
+    if len(sk.end_parents):
+        ends = pos[:, sk.end_parents] + np.einsum(
+            "fejk,ek->fej", rot[:, sk.end_parents], sk.end_offsets
+        )
+        pos = np.concatenate([pos, ends], axis=1)
+    return pos, psi, root
+
+
+def body_frame(motion: Motion | PointMotion) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame positions (F, P, 3) and the root's world ground track (F, 2)."""
+    pos, psi, root = _positions_and_heading(motion)
+    ground = pos[:, root][:, [0, 2]]
+    rel = pos.copy()
+    rel[..., 0] -= ground[:, None, 0]
+    rel[..., 2] -= ground[:, None, 1]
+    unyaw = np.swapaxes(yaw_matrices(psi), 1, 2)
+    return np.einsum("fij,fpj->fpi", unyaw, rel), ground
+
+
+def walking_speed(motion: Motion | PointMotion) -> np.ndarray:
+    """Root ground speed per frame step (F - 1,), units per second."""
+    _, ground = body_frame(motion)
+    return np.linalg.norm(np.diff(ground, axis=0), axis=1) * motion.fps
+
+
+def joint_speed(motion: Motion | PointMotion) -> np.ndarray:
+    """Mean body-frame joint speed per frame step (F - 1,), units per second."""
+    body, _ = body_frame(motion)
+    return np.linalg.norm(np.diff(body, axis=0), axis=2).mean(axis=1) * motion.fps
+
+
+def frame_change(motion: Motion | PointMotion) -> np.ndarray:
+    """Largest body-frame joint displacement per frame step (F - 1,), units per frame."""
+    body, _ = body_frame(motion)
+    return np.linalg.norm(np.diff(body, axis=0), axis=2).max(axis=1)
+
+
+def windows(n: int, size: int) -> list[slice]:
+    """Consecutive non-overlapping windows of ``size`` frames (the last partial one dropped)."""
+    return [slice(s, s + size) for s in range(0, n - size + 1, size)]
+
+
+def per_second_variance(motion: Motion | PointMotion) -> np.ndarray:
+    """Pose variance (summed over joints and axes) in each 1-s window (n_windows,)."""
+    body, _ = body_frame(motion)
+    size = max(2, round(motion.fps))
+    return np.array([body[w].var(axis=0).sum() for w in windows(len(body), size)])
+
+
+def per_second_speed(motion: Motion | PointMotion) -> np.ndarray:
+    """Mean walking speed in each 1-s window (n_windows,)."""
+    s = walking_speed(motion)
+    size = max(2, round(motion.fps))
+    return np.array([s[w].mean() for w in windows(len(s), size)])
+
+
+@dataclass
+class Reference:
+    """Statistics of training motions (all in the motions' own units)."""
+
+    lo: np.ndarray  # (P, 3) body-frame minimum of every joint coordinate
+    hi: np.ndarray  # (P, 3) maximum
+    speed: float  # mean walking speed
+    joint_speed: float  # mean joint speed
+    variance: float  # mean per-second pose variance
+    max_change: float  # largest per-frame joint displacement anywhere
+
+    def box(self, factor: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+        """The box ``factor`` times the training range, about its centre."""
+        centre, half = (self.hi + self.lo) / 2, (self.hi - self.lo) / 2
+        half = np.maximum(half, 1e-6)
+        return centre - factor * half, centre + factor * half
+
+
+def reference(motions: Sequence[Motion | PointMotion]) -> Reference:
+    """Training statistics of ``motions`` (all with the same skeleton or points)."""
+    bodies = [body_frame(m)[0] for m in motions]
+    allb = np.concatenate(bodies)
+    speeds = np.concatenate([walking_speed(m) for m in motions])
+    jspeeds = np.concatenate([joint_speed(m) for m in motions])
+    var = np.concatenate([per_second_variance(m) for m in motions])
+    change = max(float(frame_change(m).max()) for m in motions if m.n_frames > 1)
+    return Reference(
+        lo=allb.min(axis=0),
+        hi=allb.max(axis=0),
+        speed=float(speeds.mean()),
+        joint_speed=float(jspeeds.mean()),
+        variance=float(var.mean()),
+        max_change=change,
+    )
+
+
+@dataclass
+class Stability:
+    """How a generated motion compares with the training reference."""
+
+    bounded: bool  # every joint inside the 3x box at every frame
+    worst_excess: float  # largest |excursion| / box half-size (<= 1 inside)
+    walking: bool  # every 1-s window's mean speed above min_speed_fraction * training speed
+    min_speed: float  # slowest 1-s window, as a fraction of the training speed
+    moving: bool  # every 1-s window's pose variance above min_variance_fraction * training's
+    min_variance: float  # lowest 1-s window variance, as a fraction of the training's
+    finite: bool
+
+    @property
+    def ok(self) -> bool:
+        return self.finite and self.bounded and self.walking and self.moving
+
+
+def stability(
+    motion: Motion | PointMotion,
+    ref: Reference,
+    factor: float = 3.0,
+    min_speed_fraction: float = 0.1,
+    min_variance_fraction: float = 0.1,
+) -> Stability:
+    """Bounds, walking and motion checks of ``motion`` against ``ref``."""
+    data = motion.values if isinstance(motion, Motion) else motion.positions
+    finite = bool(np.all(np.isfinite(data)))
+    if not finite:
+        return Stability(False, np.inf, False, 0.0, False, 0.0, False)
+    body, _ = body_frame(motion)
+    lo, hi = ref.box(factor)
+    centre, half = (hi + lo) / 2, (hi - lo) / 2
+    excess = float(np.max(np.abs(body - centre) / half)) if len(body) else 0.0
+    speeds = per_second_speed(motion) / max(ref.speed, 1e-12)
+    var = per_second_variance(motion) / max(ref.variance, 1e-12)
+    min_speed = float(speeds.min()) if len(speeds) else 0.0
+    min_var = float(var.min()) if len(var) else 0.0
+    return Stability(
+        bounded=excess <= 1.0,
+        worst_excess=excess,
+        walking=min_speed > min_speed_fraction,
+        min_speed=min_speed,
+        moving=min_var > min_variance_fraction,
+        min_variance=min_var,
+        finite=True,
+    )
