@@ -364,7 +364,7 @@ class StepResponse:
     within ``band`` of its final level (NaN if never); ``overshoot``: largest excursion beyond
     the final level in the direction of the step, as a fraction of the recognised step (0 if
     none); ``initial``/``final``: the recognised levels before and after; ``commanded``: the
-    commanded step size.
+    commanded step size (last minus first commanded value).
     """
 
     lag: float
@@ -430,7 +430,7 @@ def step_response(
     tail = t_after >= t_after[0] + (1.0 - final_fraction) * (t_after[-1] - t_after[0])
     final = float(r[after][tail].mean())
     step = final - initial
-    cmd = float(c[after].mean() - c[before].mean())
+    cmd = float(c[-1] - c[0])
     span = max(float(t[-1] - t[0]), 1e-9)
     lag = trajectory_lag(t, r, c, max_lag=span / 2)
     tol = band * abs(step) if abs(step) > 1e-9 else band

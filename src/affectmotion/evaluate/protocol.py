@@ -8,8 +8,10 @@ held-out accuracy (:func:`held_out_summary`) is the ceiling any generated set is
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -58,6 +60,7 @@ class ClipFeatures:
     starts: list[np.ndarray] = field(repr=False)
     window_s: float = WINDOW_S
     hop_s: float = HOP_S
+    invalid: list[str] = field(default_factory=list)
 
     @property
     def n_clips(self) -> int:
@@ -96,6 +99,7 @@ class ClipFeatures:
             [self.starts[c] for c in clips],
             self.window_s,
             self.hop_s,
+            list(self.invalid),
         )
 
     def labelled(self) -> ClipFeatures:
@@ -112,13 +116,18 @@ def featurise(
     desc: str = "features",
 ) -> ClipFeatures:
     """Window features of clips (corpus ``Clip`` objects: ``.motion``, ``.labels``, ``.name``,
-    ``.group``). Clips too short for a window keep their entry but contribute no rows."""
+    ``.group``). Clips too short for a window keep their entry but contribute no rows; clips
+    with non-finite positions (a diverged generation) are left out and listed in ``invalid``."""
     xs, clip_idx, names, groups, zones, ys, bodies, starts = [], [], [], [], [], [], [], []
-    for i, c in enumerate(tqdm(clips, desc, disable=not progress, leave=False)):
+    invalid = []
+    for c in tqdm(clips, desc, disable=not progress, leave=False):
         body = to_body(c.motion, fps, units, name=c.name)
+        if not np.all(np.isfinite(body.positions)) or np.abs(body.positions).max() > 1e6:
+            invalid.append(c.name)
+            continue
         wf = window_features(body, window_s, hop_s)
         xs.append(wf.values)
-        clip_idx.append(np.full(len(wf.values), i, dtype=np.int64))
+        clip_idx.append(np.full(len(wf.values), len(names), dtype=np.int64))
         names.append(c.name)
         groups.append(str(c.group or c.name))
         v, a = c.labels.get("valence"), c.labels.get("arousal")
@@ -139,6 +148,7 @@ def featurise(
         starts,
         window_s,
         hop_s,
+        invalid,
     )
 
 
@@ -164,18 +174,18 @@ def held_out(table: ClipFeatures, rng: np.random.Generator, n_folds: int = 5) ->
 
 
 def affect_scores(
-    true: np.ndarray, pred_values: np.ndarray, pred_levels: np.ndarray
+    true: np.ndarray, pred_values: np.ndarray, pred_levels: np.ndarray, n_zones: int = 9
 ) -> dict[str, object]:
     """Accuracy (plain and balanced), chance, confusion, Spearman and MAE per dimension, and zone
-    accuracy, for clip-level true values ``(C, 2)`` against predictions."""
+    accuracy, for clip-level true values ``(C, 2)`` against predictions. Chance is a uniform
+    guess among the 3 levels and among the ``n_zones`` zones the recogniser was trained on."""
     out: dict[str, object] = {}
     tl = level_of(true)
     for d, dim in enumerate(("valence", "arousal")):
-        present = np.unique(tl[:, d])
         out[dim] = {
             "accuracy": M.accuracy(tl[:, d], pred_levels[:, d]),
             "balanced_accuracy": M.balanced_accuracy(tl[:, d], pred_levels[:, d]),
-            "chance": 1.0 / len(present) if len(present) else float("nan"),
+            "chance": 1.0 / 3.0,
             "confusion": M.confusion_matrix(tl[:, d], pred_levels[:, d], LEVELS).tolist(),
             "spearman": M.spearman(true[:, d], pred_values[:, d]),
             "mae": M.mae(true[:, d], pred_values[:, d]),
@@ -183,11 +193,495 @@ def affect_scores(
         }
     tz = [zone_code(*r) for r in tl]
     pz = [zone_code(*r) for r in pred_levels]
-    out["zone"] = {"accuracy": M.accuracy(tz, pz), "chance": 1.0 / max(1, len(set(tz)))}
+    out["zone"] = {"accuracy": M.accuracy(tz, pz), "chance": 1.0 / max(1, n_zones)}
     return out
 
 
 def held_out_summary(ho: HeldOut) -> dict[str, object]:
-    """Clip- and window-level scores of a held-out evaluation."""
-    clip = affect_scores(ho.clip_true, ho.clip_values, ho.clip_levels)
+    """Clip-level scores of a held-out evaluation."""
+    n_zones = len({zone_code(*lv) for lv in level_of(ho.clip_true)})
+    clip = affect_scores(ho.clip_true, ho.clip_values, ho.clip_levels, n_zones)
     return {"clips": clip, "n_clips": len(ho.clip_ids), "n_windows": len(ho.window_values)}
+
+
+# -- scoring sets of clips against the recordings ------------------------------------------------
+ZONE_ORDER = [f"{v}V{a}A" for v in "HNL" for a in "HNL"]
+NPSS_PAIRS = 200
+DIVERSITY_PAIRS = 200
+
+
+@dataclass
+class Reference:
+    """The recorded side of every comparison: the corpus's windows, the recogniser trained on
+    all of them, its out-of-fold predictions, the feature standardisation and histogram bins."""
+
+    corpus: str
+    table: ClipFeatures
+    recogniser: AffectRecogniser
+    held: HeldOut
+    mean: np.ndarray
+    std: np.ndarray
+    edges: dict[str, np.ndarray]
+
+    @property
+    def n_zones(self) -> int:
+        """Number of zones the recordings (and so the recogniser) cover."""
+        return len({z for z in self.table.zones if z})
+
+    def z(self, x: np.ndarray) -> np.ndarray:
+        """Features standardised by the recordings' mean and std."""
+        return (np.asarray(x, float) - self.mean) / self.std
+
+
+def build_reference(
+    clips: Sequence,
+    rng: np.random.Generator,
+    corpus: str = "",
+    recogniser: AffectRecogniser | None = None,
+    progress: bool = False,
+) -> Reference:
+    """Featurise the labelled recorded clips, train (or take) the recogniser, cross-validate it."""
+    table = featurise(clips, progress=progress, desc="recorded features").labelled()
+    if table.n_clips < 2 or len(table.x) < 4:
+        raise ConfigError(f"corpus {corpus!r} has too few labelled clips to evaluate against")
+    rec = recogniser if recogniser is not None else train_recogniser(table)
+    if rec.feature_names and list(rec.feature_names) != list(FEATURE_NAMES):
+        raise ConfigError("the recogniser was trained on other features than this version computes")
+    ho = held_out(table, rng)
+    mean = table.x.mean(axis=0)
+    std = np.maximum(table.x.std(axis=0), 1e-9)
+    acc = np.concatenate([M.kinematic_magnitudes(b, 2) for b in table.bodies])
+    jerk = np.concatenate([M.kinematic_magnitudes(b, 3) for b in table.bodies])
+    edges = {"acceleration": M.histogram_edges(acc), "jerk": M.histogram_edges(jerk)}
+    return Reference(corpus, table, rec, ho, mean, std, edges)
+
+
+def window_coordinates(table: ClipFeatures) -> tuple[np.ndarray, np.ndarray]:
+    """``(W, T, D)`` body-frame role coordinates of every full-length window (for NPSS), and
+    the clip of each."""
+    from affectmotion.evaluate.features import body_coordinates
+
+    win = round(table.window_s * DEFAULT_FPS)
+    out, clip = [], []
+    for c in range(table.n_clips):
+        body = table.bodies[c]
+        if body.n_frames < win:
+            continue
+        coords = body_coordinates(body).reshape(body.n_frames, -1)
+        for s in table.starts[c]:
+            if s + win <= body.n_frames:
+                out.append(coords[s : s + win])
+                clip.append(c)
+    if not out:
+        return np.zeros((0, win, 0)), np.zeros(0, dtype=np.int64)
+    return np.asarray(out), np.asarray(clip, dtype=np.int64)
+
+
+def _pairs_npss(a: np.ndarray, b: np.ndarray, rng: np.random.Generator, n: int) -> float:
+    if len(a) == 0 or len(b) == 0 or a.shape[1:] != b.shape[1:]:
+        return float("nan")
+    i = rng.integers(len(a), size=n)
+    j = rng.integers(len(b), size=n)
+    return M.npss(a[i], b[j])
+
+
+def _safe(fn, *args: object) -> float:
+    try:
+        return float(fn(*args))
+    except ConfigError:
+        return float("nan")
+
+
+def _quality(
+    ref: Reference,
+    xa: np.ndarray,
+    xb: np.ndarray,
+    bodies_a: Sequence[Body],
+    bodies_b: Sequence[Body],
+    coords_a: np.ndarray,
+    coords_b: np.ndarray,
+    rng: np.random.Generator,
+) -> dict[str, float]:
+    """Distances between a candidate set (a) and a recorded set (b)."""
+    za, zb = ref.z(xa), ref.z(xb)
+    out = {
+        "fid": _safe(M.frechet_distance, za, zb) if len(za) >= 2 and len(zb) >= 2 else np.nan,
+        "kid": _safe(M.kernel_distance, za, zb) if len(za) >= 2 and len(zb) >= 2 else np.nan,
+        "npss": _pairs_npss(coords_a, coords_b, rng, NPSS_PAIRS),
+    }
+    for key, order in (("acceleration", 2), ("jerk", 3)):
+        if bodies_a and bodies_b:
+            ha = M.histogram(
+                np.concatenate([M.kinematic_magnitudes(b, order) for b in bodies_a]),
+                ref.edges[key],
+            )
+            hb = M.histogram(
+                np.concatenate([M.kinematic_magnitudes(b, order) for b in bodies_b]),
+                ref.edges[key],
+            )
+            out[f"hellinger_{key}"] = M.hellinger(ha, hb)
+        else:
+            out[f"hellinger_{key}"] = float("nan")
+    return out
+
+
+def _clip_means(table: ClipFeatures, z: np.ndarray) -> np.ndarray:
+    rows = [
+        z[table.clip == c].mean(axis=0) for c in range(table.n_clips) if np.any(table.clip == c)
+    ]
+    return np.asarray(rows) if rows else np.zeros((0, z.shape[1]))
+
+
+def _fig7(true: np.ndarray, pred: np.ndarray) -> dict[str, list[dict]]:
+    """Mean recognised value (95% CI) per commanded level, per dimension."""
+    out: dict[str, list[dict]] = {}
+    tl = level_of(true)
+    for d, dim in enumerate(("valence", "arousal")):
+        rows = []
+        for lev in LEVELS:
+            sel = tl[:, d] == lev
+            m, lo, hi = M.mean_ci(pred[sel, d])
+            rows.append({"level": lev, "n": int(sel.sum()), "mean": m, "lo": lo, "hi": hi})
+        out[dim] = rows
+    return out
+
+
+def _zone_confusion(true_zones: Sequence[str], pred_zones: Sequence[str]) -> list[list[int]]:
+    return M.confusion_matrix(list(true_zones), list(pred_zones), ZONE_ORDER).tolist()
+
+
+def score_clips(
+    ref: Reference,
+    cand: ClipFeatures,
+    rng: np.random.Generator,
+    name: str = "generated",
+    progress: bool = False,
+) -> dict[str, object]:
+    """Score a labelled candidate set (generated clips, another model's output, recordings)
+    against the recordings, zone by zone; ``cand.y`` holds the commanded valence/arousal."""
+    keep = [c for c in range(cand.n_clips) if np.any(cand.clip == c)]
+    dropped = [cand.names[c] for c in range(cand.n_clips) if c not in keep]
+    cand = cand.subset(keep)
+    if cand.n_clips == 0:
+        raise ConfigError(
+            f"{name}: no clip can be scored ({len(dropped)} shorter than a feature window, "
+            f"{len(cand.invalid)} with non-finite positions)"
+        )
+    labelled = np.all(np.isfinite(cand.y), axis=1)
+    values = np.zeros((cand.n_clips, 2))
+    proba = np.zeros((cand.n_clips, 2, 3))
+    for c in range(cand.n_clips):
+        values[c], proba[c] = ref.recogniser.rate_clip(cand.x[cand.clip == c])
+    levels = proba.argmax(axis=2) - 1
+    pred_zones = [zone_code(*lv) for lv in levels]
+    skate = [
+        M.foot_skating(b)
+        for b in tqdm(cand.bodies, f"{name}: foot skating", disable=not progress, leave=False)
+    ]
+    coords, coord_clip = window_coordinates(cand)
+    rec = ref.table
+    rec_coords, rec_coord_clip = window_coordinates(rec)
+    ho_by_name = dict(zip(ref.held.clip_ids.tolist(), ref.held.clip_values, strict=True))
+    rec_pred = np.array([ho_by_name[n] for n in rec.names])
+
+    clips_out = []
+    for c in range(cand.n_clips):
+        clips_out.append(
+            {
+                "name": cand.names[c],
+                "commanded": [None if not np.isfinite(v) else float(v) for v in cand.y[c]],
+                "commanded_zone": cand.zones[c],
+                "recognised": values[c].tolist(),
+                "recognised_levels": levels[c].tolist(),
+                "recognised_zone": pred_zones[c],
+                "level_proba": proba[c].tolist(),
+                "foot_skating": skate[c].ratio,
+                "windows": int(np.sum(cand.clip == c)),
+            }
+        )
+    result: dict[str, object] = {"name": name, "n_clips": cand.n_clips, "clips": clips_out}
+    if dropped:
+        result["too_short"] = dropped
+    if cand.invalid:
+        result["diverged"] = list(cand.invalid)
+    result["valid_fraction"] = cand.n_clips / (cand.n_clips + len(cand.invalid) + len(dropped))
+    result["foot_skating"] = {
+        "ratio": float(np.mean([s.ratio for s in skate])),
+        "mean_speed": float(np.mean([s.mean_speed for s in skate])),
+        "weighted": float(np.mean([s.weighted for s in skate])),
+    }
+    zc = ref.z(cand.x)
+    clip_feat = _clip_means(cand, zc)
+    result["diversity"] = M.diversity(clip_feat, DIVERSITY_PAIRS, rng)
+    if labelled.any():
+        lab = np.flatnonzero(labelled)
+        result["affect"] = affect_scores(cand.y[lab], values[lab], levels[lab], ref.n_zones)
+        result["zone_confusion"] = _zone_confusion(
+            [cand.zones[i] for i in lab], [pred_zones[i] for i in lab]
+        )
+        result["fig7"] = _fig7(cand.y[lab], values[lab])
+        result["multimodality"] = M.multimodality(
+            clip_feat[lab], [cand.zones[i] for i in lab], DIVERSITY_PAIRS, rng
+        )
+    result["overall"] = _quality(
+        ref, cand.x, rec.x, cand.bodies, rec.bodies, coords, rec_coords, rng
+    )
+    per_zone = {}
+    zones_present = sorted({z for z in cand.zones if z}, key=ZONE_ORDER.index)
+    for zone in zones_present:
+        cz = [c for c in range(cand.n_clips) if cand.zones[c] == zone]
+        rz = [c for c in range(rec.n_clips) if rec.zones[c] == zone]
+        entry: dict[str, object] = {
+            "n_clips": len(cz),
+            "recorded_clips": len(rz),
+            "zone_accuracy": M.accuracy([zone] * len(cz), [pred_zones[c] for c in cz]),
+            "recognised_mean": values[cz].mean(axis=0).tolist(),
+            "foot_skating": float(np.mean([skate[c].ratio for c in cz])),
+        }
+        for d, dim in enumerate(("valence", "arousal")):
+            entry[f"{dim}_level_accuracy"] = M.accuracy(level_of(cand.y[cz, d]), levels[cz, d])
+        if rz:
+            mw = {}
+            for d, dim in enumerate(("valence", "arousal")):
+                mw[dim] = M.mann_whitney_u(rec_pred[rz, d], values[cz, d]).to_dict()
+            entry["mann_whitney"] = mw
+            xa = cand.x[np.isin(cand.clip, cz)]
+            xb = rec.x[np.isin(rec.clip, rz)]
+            entry.update(
+                _quality(
+                    ref,
+                    xa,
+                    xb,
+                    [cand.bodies[c] for c in cz],
+                    [rec.bodies[c] for c in rz],
+                    coords[np.isin(coord_clip, cz)],
+                    rec_coords[np.isin(rec_coord_clip, rz)],
+                    rng,
+                )
+            )
+        else:
+            entry["note"] = "no recording of this zone: only the recognised affect is scored"
+        per_zone[zone] = entry
+    result["per_zone"] = per_zone
+    return result
+
+
+def score_recorded(ref: Reference, rng: np.random.Generator) -> dict[str, object]:
+    """The recordings scored like a candidate set: affect from the held-out predictions, quality
+    as one half of each zone's takes against the other half (the ideal each metric can reach)."""
+    rec = ref.table
+    ho_by_name = {n: i for i, n in enumerate(ref.held.clip_ids.tolist())}
+    order = [ho_by_name[n] for n in rec.names]
+    values = ref.held.clip_values[order]
+    levels = ref.held.clip_levels[order]
+    pred_zones = [zone_code(*lv) for lv in levels]
+    skate = [M.foot_skating(b) for b in rec.bodies]
+    zc = ref.z(rec.x)
+    clip_feat = _clip_means(rec, zc)
+    coords, coord_clip = window_coordinates(rec)
+    result: dict[str, object] = {
+        "name": "recorded (held-out)",
+        "n_clips": rec.n_clips,
+        "affect": affect_scores(rec.y, values, levels, ref.n_zones),
+        "zone_confusion": _zone_confusion(rec.zones, pred_zones),
+        "fig7": _fig7(rec.y, values),
+        "foot_skating": {
+            "ratio": float(np.mean([s.ratio for s in skate])),
+            "mean_speed": float(np.mean([s.mean_speed for s in skate])),
+            "weighted": float(np.mean([s.weighted for s in skate])),
+        },
+        "diversity": M.diversity(clip_feat, DIVERSITY_PAIRS, rng),
+        "multimodality": M.multimodality(clip_feat, rec.zones, DIVERSITY_PAIRS, rng),
+    }
+    halves_a, halves_b = [], []
+    per_zone = {}
+    for zone in sorted({z for z in rec.zones if z}, key=ZONE_ORDER.index):
+        rz = [c for c in range(rec.n_clips) if rec.zones[c] == zone]
+        groups = sorted({rec.groups[c] for c in rz})
+        entry: dict[str, object] = {
+            "n_clips": len(rz),
+            "zone_accuracy": M.accuracy([zone] * len(rz), [pred_zones[c] for c in rz]),
+            "recognised_mean": values[rz].mean(axis=0).tolist(),
+            "foot_skating": float(np.mean([skate[c].ratio for c in rz])),
+        }
+        if len(groups) >= 2:
+            perm = rng.permutation(len(groups))
+            first = {groups[i] for i in perm[: len(groups) // 2]}
+            a = [c for c in rz if rec.groups[c] in first]
+            b = [c for c in rz if rec.groups[c] not in first]
+            halves_a += a
+            halves_b += b
+            entry.update(
+                _quality(
+                    ref,
+                    rec.x[np.isin(rec.clip, a)],
+                    rec.x[np.isin(rec.clip, b)],
+                    [rec.bodies[c] for c in a],
+                    [rec.bodies[c] for c in b],
+                    coords[np.isin(coord_clip, a)],
+                    coords[np.isin(coord_clip, b)],
+                    rng,
+                )
+            )
+            entry["split"] = f"{len(a)} vs {len(b)} clips (takes split in halves)"
+        per_zone[zone] = entry
+    result["per_zone"] = per_zone
+    if halves_a and halves_b:
+        result["overall"] = _quality(
+            ref,
+            rec.x[np.isin(rec.clip, halves_a)],
+            rec.x[np.isin(rec.clip, halves_b)],
+            [rec.bodies[c] for c in halves_a],
+            [rec.bodies[c] for c in halves_b],
+            coords[np.isin(coord_clip, halves_a)],
+            coords[np.isin(coord_clip, halves_b)],
+            rng,
+        )
+    return result
+
+
+# -- whole protocols ---------------------------------------------------------------------------
+def set_plot_data(ref: Reference, tables: Mapping[str, ClipFeatures]) -> dict[str, dict]:
+    """Raw window features and kinematic histograms per set, for the report's plots."""
+    feats = {"recorded": {"x": ref.table.x, "zones": ref.table.window_zones}}
+    hists = {}
+    for name, bodies in [("recorded", ref.table.bodies)] + [
+        (n, t.bodies) for n, t in tables.items()
+    ]:
+        h = {}
+        for key, order in (("acceleration", 2), ("jerk", 3)):
+            mags = np.concatenate([M.kinematic_magnitudes(b, order) for b in bodies])
+            h[key] = {"edges": ref.edges[key], "p": M.histogram(mags, ref.edges[key])}
+        hists[name] = h
+    for name, t in tables.items():
+        feats[name] = {"x": t.x, "zones": t.window_zones}
+    return {"features": feats, "histograms": hists}
+
+
+def assemble_report(
+    ref: Reference,
+    sets: Sequence[Mapping],
+    meta: Mapping,
+    transitions: Sequence[Mapping] = (),
+) -> dict[str, object]:
+    """The report's JSON structure: meta, warnings, recogniser ceiling, scored sets."""
+    from affectmotion.evaluate.report import recogniser_warnings
+
+    summary = held_out_summary(ref.held)
+    warnings = recogniser_warnings(summary["clips"])
+    for s in sets:
+        if s.get("diverged"):
+            warnings.append(
+                f"{s['name']}: {len(s['diverged'])} clip(s) diverged (non-finite or huge "
+                "positions) and were left out of every figure"
+            )
+        if s.get("too_short"):
+            warnings.append(
+                f"{s['name']}: {len(s['too_short'])} clip(s) shorter than a feature window were "
+                "left out"
+            )
+    return {
+        "meta": dict(meta),
+        "warnings": warnings,
+        "recogniser": {
+            "held_out": summary["clips"],
+            "n_clips": summary["n_clips"],
+            "n_windows": summary["n_windows"],
+            "n_train_windows": int(ref.recogniser.n_train_),
+            "settings": ref.recogniser.settings,
+            "zones": sorted({z for z in ref.table.zones if z}, key=ZONE_ORDER.index),
+        },
+        "sets": list(sets),
+        "transitions": list(transitions),
+    }
+
+
+def read_labels(path: str | Path) -> dict[str, tuple[float, float]]:
+    """Commanded (or true) affect per file from a CSV with a ``file`` (or ``path``/``name``)
+    column and either ``valence`` and ``arousal`` columns or a ``zone`` column (e.g. HVLA,
+    meaning the zone's centre). Keys are the file names as written."""
+    import csv
+
+    from affectmotion.corpus import zone_centre
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read the labels ({exc})") from None
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    reader = csv.DictReader(lines)
+    header = [h.strip().lower() for h in (reader.fieldnames or [])]
+    reader.fieldnames = header
+    key = next((k for k in ("file", "path", "name") if k in header), None)
+    if key is None:
+        raise ConfigError(f"{path}:1: the labels need a 'file' (or 'path'/'name') column")
+    has_va = "valence" in header and "arousal" in header
+    if not has_va and "zone" not in header:
+        raise ConfigError(f"{path}:1: the labels need valence and arousal columns, or zone")
+    out: dict[str, tuple[float, float]] = {}
+    for line, row in enumerate(reader, start=2):
+        name = (row.get(key) or "").strip()
+        if not name:
+            raise ConfigError(f"{path}:{line}: empty {key}")
+        try:
+            if has_va and (row.get("valence") or "").strip():
+                v, a = float(row["valence"]), float(row["arousal"])
+            else:
+                v, a = zone_centre((row.get("zone") or "").strip().upper())
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{path}:{line}: bad affect label ({exc})") from None
+        if not (np.isfinite(v) and np.isfinite(a)):
+            raise ConfigError(f"{path}:{line}: valence and arousal must be finite numbers")
+        out[name] = (v, a)
+    return out
+
+
+def _label_for(file: Path, labels: Mapping[str, tuple[float, float]], base: Path | None):
+    candidates = [str(file), file.name, file.stem]
+    if base is not None:
+        with contextlib.suppress(ValueError):
+            candidates.insert(1, str(file.resolve().relative_to(base.resolve())))
+    for c in candidates:
+        if c in labels:
+            return labels[c]
+    return None
+
+
+def load_files(
+    paths: Sequence[str | Path],
+    labels: Mapping[str, tuple[float, float]] | None = None,
+    labels_base: Path | None = None,
+    csv_fps: float | None = None,
+    skeleton: str | Path | None = None,
+    progress: bool = False,
+) -> list:
+    """Read motion files (BVH, or position CSV with a ``.skel``) as labelled clips."""
+    from affectmotion.corpus import Clip
+    from affectmotion.mocap.bvh import read_bvh
+    from affectmotion.mocap.positions import read_position_csv
+
+    clips = []
+    for p in tqdm(list(paths), "reading files", disable=not progress, leave=False):
+        p = Path(p)
+        if not p.is_file():
+            raise ConfigError(f"no such file: {p}")
+        if p.suffix.lower() == ".bvh":
+            motion = read_bvh(p)
+        elif p.suffix.lower() == ".csv":
+            kwargs = {} if csv_fps is None else {"fps": csv_fps}
+            motion = read_position_csv(p, skeleton, **kwargs)
+        else:
+            raise ConfigError(f"{p}: not a motion file (expected .bvh or a position .csv)")
+        va = _label_for(p, labels, labels_base) if labels else None
+        lab: dict = {"valence": None, "arousal": None}
+        if va is not None:
+            lab = {"valence": float(va[0]), "arousal": float(va[1])}
+        clips.append(Clip(motion, lab, p.stem, group=str(p)))
+    if labels:
+        missing = [c.name for c in clips if c.labels["valence"] is None]
+        if len(missing) == len(clips):
+            raise ConfigError(
+                "no file matches a row of the labels (match by path, file name or stem)"
+            )
+    return clips
