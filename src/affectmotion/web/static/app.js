@@ -11,7 +11,7 @@
 
   // Circumplex words, angle in degrees counter-clockwise from +valence.
   const WORDS = [
-    ["alert", 78], ["excited", 48], ["happy", 22], ["pleased", 358], ["relaxed", 332],
+    ["alert", 78], ["excited", 48], ["happy", 24], ["pleased", 4], ["relaxed", 332],
     ["calm", 306], ["sleepy", 280], ["tired", 255], ["bored", 230], ["sad", 202],
     ["upset", 168], ["stressed", 143], ["nervous", 122], ["tense", 101],
   ];
@@ -198,7 +198,7 @@
     ctx.fillStyle = "#888";
     ctx.font = "11px system-ui, sans-serif";
     ctx.textAlign = "right";
-    ctx.fillText("valence →", w - 4, cy - 9);
+    ctx.fillText("valence →", w - 4, cy + 11);
     ctx.save();
     ctx.translate(cx + 9, 4);
     ctx.rotate(Math.PI / 2);

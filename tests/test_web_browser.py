@@ -1,0 +1,227 @@
+"""The live viewer in a real browser: headless Chromium (Debian's) driven by Playwright.
+
+``affectmotion serve`` runs as a subprocess with the small real test model; the page must draw
+the skeleton (a non-blank canvas that changes over time), stream at the served frame rate, and
+when the affect pad is clicked from low to high arousal the streamed joints must move faster.
+A BVH file chosen in the page or dropped on it is played.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import os
+import re
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from test_web_model import web_model_path
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+FPS = 30
+
+
+@pytest.fixture(scope="module")
+def server_url(tmp_path_factory, data_root) -> Iterator[str]:
+    model = web_model_path(tmp_path_factory, data_root)
+    cmd = [sys.executable, "-m", "affectmotion.cli", "serve", "--model", str(model)]
+    cmd += ["--port", "0", "--seed", "7", "--fps", str(FPS)]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
+    )
+    url = None
+    lines = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        m = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
+        if m:
+            url = m.group(1)
+            break
+    if url is None:
+        proc.kill()
+        pytest.fail("affectmotion serve did not start:\n" + "".join(lines))
+    try:
+        yield url
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def wait_for(page, js: str, arg=None, timeout: float = 20.0) -> None:
+    """Poll ``js`` (a function of ``arg``) with page.evaluate until it is truthy. (Playwright's
+    wait_for_function evaluates strings in the page, which the page's CSP forbids.)"""
+    deadline = time.monotonic() + timeout
+    while not page.evaluate(js, arg):
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {js}")
+        page.wait_for_timeout(100)
+
+
+def canvas_image(page) -> np.ndarray:
+    png = page.locator("#view").screenshot()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+
+def frames_since(page, t0: float) -> list[dict]:
+    """Frames the page received after page time ``t0`` (ms): header values and positions."""
+    return page.evaluate(
+        """(t0) => window.__frames.filter(f => f.t > t0).map(f => ({
+            frame: f.frame, valence: f.valence, arousal: f.arousal, t: f.t,
+            pos: Array.from(f.pos)}))""",
+        t0,
+    )
+
+
+def joint_speed(frames: list[dict], fps: float) -> float:
+    """Mean joint speed (file units per second) over consecutive streamed frames."""
+    idx = np.array([f["frame"] for f in frames])
+    pos = np.array([f["pos"] for f in frames]).reshape(len(frames), -1, 3)
+    consecutive = np.diff(idx) == 1
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1).mean(axis=1)
+    assert consecutive.sum() > 20, "too few consecutive frames"
+    return float(step[consecutive].mean() * fps)
+
+
+def click_pad(page, valence: float, arousal: float, limit: float = 1.5) -> None:
+    box = page.locator("#pad").bounding_box()
+    x = box["x"] + box["width"] * (0.5 + 0.5 * valence / limit)
+    y = box["y"] + box["height"] * (0.5 - 0.5 * arousal / limit)
+    page.mouse.click(x, y)
+
+
+def settled_frames(page, arousal: float, seconds: float) -> list[dict]:
+    """Wait until the streamed state reaches ``arousal``, then record ``seconds`` of frames."""
+    wait_for(
+        page,
+        "(a) => window.__frames.length && Math.abs(window.__frames.at(-1).arousal - a) < 1e-3",
+        arousal,
+    )
+    page.wait_for_timeout(1500)  # let the motion follow the new context
+    t0 = page.evaluate("performance.now()")
+    page.wait_for_timeout(int(seconds * 1000))
+    return frames_since(page, t0)
+
+
+def test_page_draws_streams_and_arousal_speeds_up_the_joints(server_url, browser) -> None:
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(server_url)
+    wait_for(page, "() => window.__frames && window.__frames.length > 40", timeout=30)
+    assert page.locator("#conn").get_attribute("data-state") == "open"
+
+    # the skeleton is drawn: many non-background pixels, and the picture moves
+    a = canvas_image(page)
+    page.wait_for_timeout(500)
+    b = canvas_image(page)
+    background = np.array([0xFB, 0xFA, 0xF7])
+    drawn = (np.abs(a - background).sum(axis=-1) > 60).sum()
+    changed = (np.abs(a - b).sum(axis=-1) > 30).sum()
+    assert drawn > 1500, f"only {drawn} drawn pixels"
+    assert changed > 300, f"only {changed} pixels changed in 0.5 s"
+
+    # the frame rate readout and the measured arrival rate are near the served rate
+    t0 = page.evaluate("performance.now()")
+    page.wait_for_timeout(2000)
+    recent = frames_since(page, t0)
+    assert 0.75 * 2 * FPS <= len(recent) <= 1.25 * 2 * FPS
+    shown = int(page.locator("#fps").inner_text().split()[0])
+    assert 0.7 * FPS <= shown <= 1.3 * FPS
+
+    # steer: low arousal, then high arousal; joints must move faster
+    click_pad(page, 0.0, -1.0)
+    low = settled_frames(page, -1.0, 4.0)
+    assert page.locator("#word").inner_text() in ("tired", "sleepy", "bored")
+    click_pad(page, 0.0, 1.0)
+    high = settled_frames(page, 1.0, 4.0)
+    assert page.locator("#word").inner_text() in ("alert", "tense", "excited")
+    assert page.locator("#zone").inner_text() == "NVHA"
+    s_low, s_high = joint_speed(low, FPS), joint_speed(high, FPS)
+    print(f"mean joint speed: arousal -1 {s_low:.1f}, arousal +1 {s_high:.1f} (cm/s)")
+    assert s_high > 1.15 * s_low
+    assert not errors, errors
+    page.close()
+
+
+def test_page_plays_a_chosen_and_a_dropped_bvh(server_url, browser, data_root: Path) -> None:
+    path = data_root / "bandai/dataset-1/data/dataset-1_walk_sad_001.bvh"
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(server_url)
+    wait_for(page, "() => window.__frames && window.__frames.length > 5", timeout=30)
+    page.set_input_files("#file", str(path))
+    wait_for(page, "() => document.getElementById('mode').dataset.mode === 'file'")
+    assert path.stem in page.locator("#mode").inner_text()
+    frames = page.evaluate("window.__viewer.file.frames")
+    assert frames > 100
+    a = canvas_image(page)
+    page.wait_for_timeout(400)
+    b = canvas_image(page)
+    assert (np.abs(a - b).sum(axis=-1) > 30).sum() > 300  # the file's figure moves
+
+    page.click("#live")
+    assert page.locator("#mode").get_attribute("data-mode") == "live"
+
+    # a real drop event carrying the file
+    other = data_root / "bandai/dataset-1/data/dataset-1_walk_proud_001.bvh"
+    b64 = base64.b64encode(other.read_bytes()).decode("ascii")
+    dt = page.evaluate_handle(
+        """([b64, name]) => {
+            const bytes = Uint8Array.from(atob(b64), c => c.charCodeAt(0));
+            const dt = new DataTransfer();
+            dt.items.add(new File([bytes], name));
+            return dt;
+        }""",
+        [b64, other.name],
+    )
+    page.dispatch_event("#view", "drop", {"dataTransfer": dt})
+    wait_for(page, "(n) => document.getElementById('mode').textContent.includes(n)", other.stem)
+    # a broken file is reported, not played
+    page.click("#live")
+    dt_bad = page.evaluate_handle(
+        """() => { const dt = new DataTransfer();
+            dt.items.add(new File(["HIERARCHY\\nROOT x {"], "broken.bvh")); return dt; }"""
+    )
+    page.dispatch_event("#view", "drop", {"dataTransfer": dt_bad})
+    wait_for(page, "() => document.getElementById('message').classList.contains('error')")
+    assert "broken.bvh" in page.locator("#message").inner_text()
+    assert page.locator("#mode").get_attribute("data-mode") == "live"
+    assert not errors, errors
+    page.close()
