@@ -1,68 +1,70 @@
 """The small real model the live-viewer tests serve, and the property they rely on.
 
-``build_web_model`` trains an FCRBM with the project's trainer on four real Bandai walks, two
-tired (neutral valence, low arousal, NVLA) and two active (NVHA), at a small size, and caches
-the checkpoint for the whole test session. The browser test steers it from low to high
-arousal and expects faster joints; this module checks that the model itself does that.
+``build_web_model`` trains an FCRBM with the project's ``affectmotion train`` command on four real
+Bandai walks, two tired (neutral valence, low arousal: NVLA) and two active (NVHA), at a small
+size, and caches the checkpoint for the whole test session. Training runs in a subprocess with
+one BLAS thread (small matrices on a shared 2-core machine train several times faster so).
+The browser test steers this model from low to high arousal and expects faster joints; this
+module checks that the model's own agent does that.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from affectmotion.mocap.bvh import read_bvh
-from affectmotion.model.checkpoint import Checkpoint, save_checkpoint
-from affectmotion.model.context import ContextCoding
-from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.model.train import TrainConfig, Trainer, TrainingSet
-from affectmotion.representation import Representation
+from affectmotion.generate.agent import Crowd
+from affectmotion.model.checkpoint import load_checkpoint
 
-#: style -> (valence, arousal, zone) of the training clips (takes 001 and 002 of each)
-WEB_MODEL_STYLES = {"tired": (0.0, -1.0, "NVLA"), "active": (0.0, 1.0, "NVHA")}
-WEB_MODEL_SIZE = {"n_hidden": 48, "n_factors": 32, "order": 6}
-WEB_MODEL_EPOCHS = 150
+#: style -> (valence, arousal) of the training clips (takes 001 and 002 of each)
+WEB_MODEL_STYLES = {"tired": (0.0, -1.0), "active": (0.0, 1.0)}
+WEB_MODEL_ARGS = ["--config", "small", "--hidden", "48", "--factors", "32", "--order", "6"]
+WEB_MODEL_ARGS += ["--epochs", "150", "--holdout", "none", "--eval-every", "0"]
+WEB_MODEL_ARGS += ["--checkpoint-every", "0", "--seed", "20150921", "--quiet"]
+SINGLE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 def build_web_model(out: Path, data_root: Path) -> Path:
     """Train (once; reused if ``out`` exists) the small test model and return its path."""
     if out.is_file():
         return out
-    folder = data_root / "bandai" / "dataset-1" / "data"
-    motions, contexts, zones = [], [], []
-    for style, (v, a, zone) in WEB_MODEL_STYLES.items():
-        for take in ("001", "002"):
-            motions.append(read_bvh(folder / f"dataset-1_walk_{style}_{take}.bvh"))
-            contexts.append(np.array([v, a], dtype=np.float32))
-            zones.append(zone)
-    rep = Representation().fit(motions)
-    coding = ContextCoding()
-    data = TrainingSet.from_clips(
-        [(rep.transform(m), c) for m, c in zip(motions, contexts, strict=True)],
-        names=[m.name for m in motions],
-        order=WEB_MODEL_SIZE["order"],
-        zones=zones,
-        coding=coding,
-    )
-    rng = np.random.default_rng(20150921)
-    config = FCRBMConfig(n_visible=rep.n_dims_, n_context=coding.n_dims, **WEB_MODEL_SIZE)
-    model = FCRBM.init(config, rng)
-    train = TrainConfig(epochs=WEB_MODEL_EPOCHS, eval_every=0, checkpoint_every=0)
-    Trainer(model, data, train, rng, progress=False).run()
-    ckpt = Checkpoint(
-        model=model,
-        representation=rep,
-        seeds=data.seed_windows(8),
-        context=coding,
-        config={"train": train.to_dict()},
-        meta={"corpus": "bandai walk tired/active 001-002 (web tests)"},
-    )
     out.parent.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(out, ckpt)
+    folder = data_root / "bandai" / "dataset-1" / "data"
+    lines = ["path,valence,arousal"]
+    for style, (v, a) in WEB_MODEL_STYLES.items():
+        for take in ("001", "002"):
+            lines.append(f"{folder / f'dataset-1_walk_{style}_{take}.bvh'},{v},{a}")
+    manifest = out.with_suffix(".csv")
+    manifest.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    cmd = [sys.executable, "-m", "affectmotion.cli", "train", "--corpus", str(manifest)]
+    cmd += ["--out", str(out), *WEB_MODEL_ARGS]
+    done = subprocess.run(
+        cmd, capture_output=True, text=True, env={**os.environ, **SINGLE_THREAD}, timeout=600
+    )
+    if done.returncode != 0 or not out.is_file():
+        raise AssertionError(f"training the web test model failed:\n{done.stdout}{done.stderr}")
     return out
 
 
 def web_model_path(tmp_path_factory, data_root: Path) -> Path:
     """The session's cached test model (one training per test session)."""
     return build_web_model(tmp_path_factory.getbasetemp() / "web-model" / "small.npz", data_root)
+
+
+def mean_joint_speed(checkpoint, valence: float, arousal: float, seed: int) -> float:
+    """Mean joint speed (cm/s) of an agent after 2 s in a state, over the next 4 s."""
+    crowd = Crowd(checkpoint, 1, rng=seed)
+    pos = np.stack([crowd.step(valence, arousal).positions[0] for _ in range(180)])[60:]
+    return float(np.linalg.norm(np.diff(pos, axis=0), axis=-1).mean() * 30.0)
+
+
+def test_the_web_test_model_walks_faster_at_high_arousal(tmp_path_factory, data_root) -> None:
+    ckpt = load_checkpoint(web_model_path(tmp_path_factory, data_root))
+    assert sorted(ckpt.seeds) == ["NVHA", "NVLA"]
+    for seed in (1, 2):
+        low, high = (mean_joint_speed(ckpt, 0.0, a, seed) for a in (-1.0, 1.0))
+        assert high > 1.15 * low, (seed, low, high)
