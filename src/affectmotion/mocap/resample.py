@@ -12,7 +12,12 @@ from scipy.spatial.transform import Rotation
 
 from affectmotion.errors import ConfigError
 from affectmotion.mocap.positions import PointMotion
-from affectmotion.mocap.rotations import continuous_euler, continuous_quaternions, slerp
+from affectmotion.mocap.rotations import (
+    continuous_euler_matrices,
+    continuous_quaternions,
+    euler_quaternions,
+    slerp,
+)
 from affectmotion.mocap.skeleton import Motion
 
 
@@ -63,13 +68,13 @@ def _resample_bvh(motion: Motion, fps: float) -> Motion:
     w = t - i0
     src = motion.values
     out = (1 - w)[:, None] * src[i0] + w[:, None] * src[i1]  # positions: linear
-    for j in range(sk.n_joints):
-        order = sk.rotation_order(j)
-        if not order:
-            continue
-        cols = sk.rotation_columns(j)
-        q = Rotation.from_euler(order, src[:, cols], degrees=True).as_quat()
-        q = continuous_quaternions(q)
-        qi = slerp(q[i0], q[i1], w)
-        out[:, cols] = continuous_euler(Rotation.from_quat(qi), order, reference=src[0, cols])
+    n_out = len(t)
+    # all joints that share a rotation order in one batch: (frames, joints, 4) quaternions
+    for order, joints, cols in sk.rotation_groups():
+        q = continuous_quaternions(euler_quaternions(order, src[:, cols]))
+        qi = slerp(q[i0], q[i1], np.broadcast_to(w[:, None], (n_out, len(joints))))
+        mats = Rotation.from_quat(qi.reshape(-1, 4)).as_matrix().reshape(n_out, len(joints), 3, 3)
+        angles = continuous_euler_matrices(mats, order, reference=src[0, cols])
+        for i in range(len(joints)):
+            out[:, cols[i]] = angles[:, i]
     return Motion(sk, out, fps, motion.name, motion.source)

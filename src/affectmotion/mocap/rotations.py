@@ -34,6 +34,34 @@ def euler_matrices(order: str, degrees: np.ndarray) -> np.ndarray:
     return out
 
 
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of scalar-last quaternions ``(..., 4)`` (``a * b``: b first, then a)."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def euler_quaternions(order: str, degrees: np.ndarray) -> np.ndarray:
+    """Intrinsic Euler angles ``(..., len(order))`` in degrees -> scalar-last unit quaternions
+    ``(..., 4)``, the rotations of :func:`euler_matrices` (numpy, batched)."""
+    half = np.deg2rad(np.asarray(degrees, dtype=np.float64)) / 2.0
+    out = None
+    for n, axis in enumerate(order):
+        q = np.zeros((*half.shape[:-1], 4))
+        q[..., "XYZ".index(axis)] = np.sin(half[..., n])
+        q[..., 3] = np.cos(half[..., n])
+        out = q if out is None else quaternion_multiply(out, q)
+    return out
+
+
 def continuous_quaternions(quat: np.ndarray) -> np.ndarray:
     """Flip signs along axis 0 so that consecutive quaternions lie in the same hemisphere."""
     q = np.array(quat, dtype=np.float64, copy=True)

@@ -144,11 +144,11 @@ class Skeleton:
         n_frames = values.shape[0]
         out = np.broadcast_to(np.eye(3), (n_frames, self.n_joints, 3, 3)).copy()
         # one batched conversion per distinct rotation order (Bandai, MoDa: a single one)
-        for order, joints, cols in self._rotation_groups():
+        for order, joints, cols in self.rotation_groups():
             out[:, joints] = euler_matrices(order, values[:, cols])
         return out
 
-    def _rotation_groups(self) -> list[tuple[str, list[int], np.ndarray]]:
+    def rotation_groups(self) -> list[tuple[str, list[int], np.ndarray]]:
         """``(order, joints, (len(joints), len(order)) columns)`` for each distinct order."""
         groups: dict[str, tuple[list[int], list[list[int]]]] = {}
         for j in range(self.n_joints):
@@ -179,14 +179,20 @@ class Skeleton:
         )
         return np.concatenate([pos, ends], axis=1)
 
-    def world_transforms(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations ``(F, J, 3, 3)`` and positions ``(F, J, 3)`` of every joint."""
+    def world_transforms(
+        self, values: np.ndarray, rot_local: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations ``(F, J, 3, 3)`` and positions ``(F, J, 3)`` of every joint.
+
+        ``rot_local``, if given, is :meth:`local_rotations` of ``values`` already computed.
+        """
         values = np.asarray(values, dtype=np.float64)
         if values.ndim != 2 or values.shape[1] != self.n_channels:
             raise ValueError(
                 f"expected a (frames, {self.n_channels}) channel array, got {values.shape}"
             )
-        rot_local = self.local_rotations(values)
+        if rot_local is None:
+            rot_local = self.local_rotations(values)
         trans_local = self.local_translations(values)
         rot_world = np.empty_like(rot_local)
         pos = np.empty_like(trans_local)

@@ -59,6 +59,11 @@ class Representation:
 
     # -- fitting -------------------------------------------------------------------------------
     def fit(self, motions: Sequence[Motion | PointMotion]) -> Representation:
+        self._fit(motions)
+        return self
+
+    def _fit(self, motions: Sequence[Motion | PointMotion]) -> list[np.ndarray]:
+        """Fit, and return each motion's raw features (so fit_transform need not redo them)."""
         if not motions:
             raise ConfigError("Representation.fit needs at least one motion")
         first = motions[0]
@@ -82,7 +87,8 @@ class Representation:
             for m in motions:
                 self._check_bvh(m)
             self._fit_bvh_layout(motions)
-        raw = np.concatenate([self._raw_features(m) for m in motions], axis=0)
+        per_motion = [self._raw_features(m) for m in motions]
+        raw = np.concatenate(per_motion, axis=0)
         self.all_names_ = self._raw_names()
         lo, hi = raw.min(axis=0), raw.max(axis=0)
         self.keep_ = (hi - lo) > CONSTANT_TOL
@@ -92,11 +98,14 @@ class Representation:
         self.std_ = np.maximum(kept.std(axis=0), self.std_floor)
         self.dim_names_ = [n for n, k in zip(self.all_names_, self.keep_, strict=True) if k]
         self.n_dims_ = len(self.dim_names_)
-        return self
+        return per_motion
 
     def fit_transform(self, motions: Sequence[Motion | PointMotion]) -> list[np.ndarray]:
-        self.fit(motions)
-        return [self.transform(m) for m in motions]
+        """``fit(motions)`` and the rows of each motion, computing the features once."""
+        return [self._standardise(raw) for raw in self._fit(motions)]
+
+    def _standardise(self, raw: np.ndarray) -> np.ndarray:
+        return ((raw[:, self.keep_] - self.mean_) / self.std_).astype(np.float32)
 
     def _check_bvh(self, m: Motion | PointMotion) -> None:
         if not isinstance(m, Motion) or not m.skeleton.same_structure(self.skeleton_):
@@ -169,13 +178,14 @@ class Representation:
         if self.kind_ == "positions":
             return self._point_features(m)
         sk = self.skeleton_
-        rot_world, pos = sk.world_transforms(m.values)
+        rot_local = sk.local_rotations(m.values)
+        rot_world, pos = sk.world_transforms(m.values, rot_local)
         r_root = rot_world[:, self.mover_]
         psi = heading_of_rotations(r_root)
         tilt = matrices_to_expmap(np.swapaxes(yaw_matrices(psi), 1, 2) @ r_root)
         root_pos = pos[:, self.mover_]
         deltas = ground_deltas(psi, root_pos[:, [0, 2]])
-        local = sk.local_rotations(m.values)[:, self.rot_joints_]
+        local = rot_local[:, self.rot_joints_]
         expmaps = matrices_to_expmap(local).reshape(m.n_frames, -1)
         return np.concatenate(
             [deltas, root_pos[:, 1:2], tilt, expmaps, m.values[:, self.raw_cols_]], axis=1
@@ -205,8 +215,7 @@ class Representation:
         """Standardised ``(frames, D)`` float32 rows."""
         self._check_fitted()
         (self._check_points if self.kind_ == "positions" else self._check_bvh)(motion)
-        raw = self._raw_features(motion)
-        return ((raw[:, self.keep_] - self.mean_) / self.std_).astype(np.float32)
+        return self._standardise(self._raw_features(motion))
 
     # -- inverse -------------------------------------------------------------------------------
     def inverse_transform(
