@@ -37,17 +37,29 @@ def _ancestors(rep: Representation) -> list[int]:
     return list(rep.ancestors_)
 
 
+_POSITIONS: dict[int, tuple[object, np.ndarray]] = {}
+
+
+def _positions(m) -> np.ndarray:
+    """FK of an original clip, computed once per test session (the cache holds the motion, so
+    its id cannot be reused by another object)."""
+    hit = _POSITIONS.get(id(m))
+    if hit is None or hit[0] is not m:
+        hit = _POSITIONS[id(m)] = (m, m.positions(True))
+    return hit[1]
+
+
 def _bvh_error(rep: Representation, m, restored) -> tuple[float, np.ndarray]:
     """Max error over body points (every joint and end site except the mover's ancestors, which
     the representation holds fixed), and the per-frame max over all points."""
-    orig, back = m.positions(True), restored.positions(True)
+    orig, back = _positions(m), restored.positions(True)
     err = np.linalg.norm(orig - back, axis=-1)  # (F, P)
     body = np.setdiff1d(np.arange(err.shape[1]), _ancestors(rep))
     return float(err[:, body].max()), err.max(axis=1)
 
 
-def _check_bvh_roundtrip(rep: Representation, m, *, own_skeleton: bool) -> float:
-    rows = rep.transform(m)
+def _check_bvh_roundtrip(rep: Representation, m, *, own_skeleton: bool, rows=None) -> float:
+    rows = rep.transform(m) if rows is None else rows
     assert rows.dtype == np.float32 and rows.shape == (m.n_frames, rep.n_dims_)
     restored = rep.inverse_transform(
         rows, start=rep.root_start(m), skeleton=m.skeleton if own_skeleton else None
@@ -63,9 +75,13 @@ def _check_bvh_roundtrip(rep: Representation, m, *, own_skeleton: bool) -> float
 
 
 def test_bandai_walk_roundtrip_fitted_per_clip(bandai_walk):
-    worst = max(
-        _check_bvh_roundtrip(Representation().fit([m]), m, own_skeleton=False) for m in bandai_walk
-    )
+    worst = 0.0
+    for k, m in enumerate(bandai_walk):
+        rep = Representation()
+        (rows,) = rep.fit_transform([m])
+        if k % 50 == 0:  # fit_transform is fit then transform, with the features computed once
+            np.testing.assert_array_equal(rows, rep.transform(m))
+        worst = max(worst, _check_bvh_roundtrip(rep, m, own_skeleton=False, rows=rows))
     assert worst < 1e-3  # float32 rows: in practice ~1e-5 cm
 
 

@@ -158,3 +158,20 @@ def test_point_motions_resample_linearly(moda_csv):
 def test_bad_target_fps(bandai, bad):
     with pytest.raises(ConfigError, match="fps"):
         resample(bandai, bad)
+
+
+# -- the batched rotation helpers resampling and FK rest on, against scipy ---------------------
+
+
+@pytest.mark.parametrize("order", ["ZXY", "XYZ", "YZX", "ZYX", "ZXZ", "YXY"])
+def test_batched_euler_conversions_match_scipy(order):
+    from affectmotion.mocap.rotations import euler_matrices, euler_quaternions
+
+    angles = np.random.default_rng(7).uniform(-400, 400, (40, 6, 3))
+    ref = Rotation.from_euler(order, angles.reshape(-1, 3), degrees=True)
+    np.testing.assert_allclose(
+        euler_matrices(order, angles), ref.as_matrix().reshape(40, 6, 3, 3), atol=1e-12
+    )
+    q = euler_quaternions(order, angles).reshape(-1, 4)
+    dots = np.abs(np.einsum("fi,fi->f", q, ref.as_quat()))  # same rotation: q = +-q_ref
+    np.testing.assert_allclose(dots, 1.0, atol=1e-12)
