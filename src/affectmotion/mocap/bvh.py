@@ -15,7 +15,13 @@ import numpy as np
 
 from affectmotion.atomic import atomic_write_text
 from affectmotion.errors import MocapFormatError
-from affectmotion.mocap.skeleton import VALID_CHANNELS, Motion, Skeleton, check_finite
+from affectmotion.mocap.skeleton import (
+    POSITION_CHANNELS,
+    VALID_CHANNELS,
+    Motion,
+    Skeleton,
+    check_finite,
+)
 
 
 def read_bvh(path: str | Path) -> Motion:
@@ -135,6 +141,10 @@ def _parse_hierarchy(lines: list[str], path: str | Path | None) -> tuple[Skeleto
             bad = [c for c in chans if c not in VALID_CHANNELS]
             if bad or len(set(chans)) != n:
                 raise MocapFormatError(path, f"bad channel names {' '.join(chans)}", line_no)
+            if 0 < sum(c in POSITION_CHANNELS for c in chans) < 3:
+                raise MocapFormatError(
+                    path, "a joint needs all three position channels or none", line_no
+                )
             channels[stack[-1][1]] = chans
         elif key == "MOTION":
             if stack or pending is not None:
