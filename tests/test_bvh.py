@@ -281,6 +281,9 @@ def _bad_cases(text: str) -> dict[str, tuple[bytes, int, str]]:
     ls[ch - 1] = ls[ch - 1].replace("Zrotation", "Wrotation")
     cases["bad_channel_name"] = (join(ls), ch, "bad channel names")
     ls = list(lines)
+    ls[ch - 1] = ls[ch - 1].replace("CHANNELS 6 Xposition Yposition", "CHANNELS 5 Xposition")
+    cases["partial_position_channels"] = (join(ls), ch, "all three position channels")
+    ls = list(lines)
     off = _line_of(lines, "OFFSET", 3)
     ls[off - 1] = ls[off - 1].replace("OFFSET", "OFFSET x")
     cases["offset_non_numeric"] = (join(ls), off, "OFFSET")
@@ -315,6 +318,7 @@ BAD_NAMES = [
     "zero_frame_time",
     "channels_count_mismatch",
     "bad_channel_name",
+    "partial_position_channels",
     "offset_non_numeric",
     "unbalanced_braces",
     "empty",
@@ -388,9 +392,7 @@ def _cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
     )
 
 
-@pytest.mark.parametrize(
-    "case", ["truncated_motion", "row_too_short", "nan_value", "duplicate_joint", "binary_garbage"]
-)
+@pytest.mark.parametrize("case", ["truncated_motion", "nan_value", "binary_garbage"])
 def test_cli_check_bad_bvh_prints_one_line(bad_cases, tmp_path, case):
     data, line, _pattern = bad_cases[case]
     path = tmp_path / f"{case}.bvh"
@@ -412,7 +414,22 @@ def test_cli_check_huge_claim_does_not_hang(good_text, tmp_path):
     assert "1000000000000" in proc.stderr
 
 
-def test_cli_reads_real_path_argument(tmp_path: Path):
-    proc = _cli("data", "check", str(tmp_path / "missing.bvh"))
-    assert proc.returncode != 0
-    assert len(proc.stderr.splitlines()) == 1 and "missing.bvh" in proc.stderr
+@pytest.mark.parametrize("case", ["row_too_short", "duplicate_joint", "empty", "non_numeric"])
+def test_cli_main_bad_bvh_prints_one_line(bad_cases, tmp_path, capsys, case):
+    """The same through the CLI entry point in this process (cheaper than a process each)."""
+    from affectmotion.cli import main
+
+    data, line, _pattern = bad_cases[case]
+    path = tmp_path / f"{case}.bvh"
+    path.write_bytes(data)
+    assert main(["data", "check", str(path)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and f"{path}:{line}:" in err[0]
+
+
+def test_cli_missing_file(tmp_path: Path, capsys):
+    from affectmotion.cli import main
+
+    assert main(["data", "check", str(tmp_path / "missing.bvh")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "missing.bvh" in err[0]

@@ -249,7 +249,7 @@ def test_binary_skel(tmp_path):
     assert str(path) in str(info.value)
 
 
-def test_cli_check_bad_csv_and_skel_print_one_line(good_rows, skel_path, tmp_path):
+def test_cli_check_bad_csv_and_skel_print_one_line(good_rows, skel_path, tmp_path, capsys):
     bad_csv = tmp_path / "bad.csv"
     rows = list(good_rows)
     rows[6] = rows[6].replace(",", ",abc,", 1)
@@ -258,13 +258,17 @@ def test_cli_check_bad_csv_and_skel_print_one_line(good_rows, skel_path, tmp_pat
     bad_skel = tmp_path / "other" / "bad.skel"
     bad_skel.parent.mkdir()
     bad_skel.write_text("a,b\n0,1\n")
-    for path, line in [(bad_csv, 7), (bad_skel, 2)]:
-        proc = subprocess.run(
-            [sys.executable, "-m", "affectmotion.cli", "data", "check", str(path)],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        assert proc.returncode != 0
-        assert len(proc.stderr.splitlines()) == 1, proc.stderr
-        assert f"{path}:{line}:" in proc.stderr
+    proc = subprocess.run(
+        [sys.executable, "-m", "affectmotion.cli", "data", "check", str(bad_csv)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode != 0
+    assert len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert f"{bad_csv}:7:" in proc.stderr
+    from affectmotion.cli import main
+
+    assert main(["data", "check", str(bad_skel)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and f"{bad_skel}:2:" in err[0]
