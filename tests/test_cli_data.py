@@ -223,3 +223,19 @@ def test_check_as_a_real_process(data_root):
     )
     assert proc.returncode == 0 and proc.stderr == ""
     assert str(good) in proc.stdout and "1 ok, 0 bad" in proc.stdout
+
+
+def test_corpus_from_a_manifest(capsys, data_root, tmp_path):
+    manifest = tmp_path / "mine.csv"
+    manifest.write_text(
+        "path,valence,arousal,mood\n"
+        f"{data_root / 'bandai/dataset-1/data/dataset-1_walk_angry_002.bvh'},-0.9,0.8,cross\n"
+        f"{data_root / 'moda/bvh/AV_8Walk_HVHA_Rep1.bvh'},0.7,0.9,glad\n"
+    )
+    code, out, _ = _run(capsys, "data", "corpus", str(manifest))
+    assert code == 0
+    rows = _rows(out)
+    assert rows["dataset-1_walk_angry_002"][1:5] == ["LVHA", "-0.9", "0.8", "cross"]
+    zones = _zone_table(out)
+    assert zones["HVHA"] == (1, (1196 - 1) // 4 + 1)  # resampled to 30 fps
+    assert zones["total"][0] == 2
