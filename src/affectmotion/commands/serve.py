@@ -37,6 +37,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--gibbs", type=int, help="Gibbs steps per frame (default: the agent's, 30)")
     p.add_argument("--max-clients", type=int, default=32, help="most browsers at once (32)")
     p.add_argument("--seed", type=int, help="random seed (agents differ, runs repeat)")
+    p.add_argument(
+        "--blas-threads",
+        type=int,
+        default=1,
+        help="OpenBLAS threads for the model's small matrix products (default 1, the fastest "
+        "here; 0 leaves the library's default)",
+    )
     p.set_defaults(func=run)
 
 
@@ -61,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-clients {args.max_clients}: must be at least 1")
     if args.gibbs is not None and args.gibbs < 0:
         raise ConfigError(f"--gibbs {args.gibbs}: must be >= 0")
+    if args.blas_threads < 0:
+        raise ConfigError(f"--blas-threads {args.blas_threads}: must be >= 0")
     path = model_path(args.model)
 
     from affectmotion.model.checkpoint import load_checkpoint
@@ -68,6 +77,10 @@ def run(args: argparse.Namespace) -> int:
     from affectmotion.web.session import Hub
 
     checkpoint = load_checkpoint(path)
+    if args.blas_threads:
+        from affectmotion.web.threads import limit_blas_threads
+
+        limit_blas_threads(args.blas_threads)
     hub = Hub(
         checkpoint,
         fps=args.fps,
