@@ -181,7 +181,16 @@ def zone_set(
     a = np.array([ZONE_VALUES[z][1] for z in zl], dtype=np.float32)
     values = _context_values(checkpoint, v, a)[:, None, :].repeat(n_frames, axis=1)
     rngs = rng.spawn(len(zl))
-    rows, seeds, starts = predictor.run(checkpoint, values, rngs, progress)
+    # one batch per zone: streams sharing a context take the sampler's fast path, and every
+    # stream's frames depend only on its own generator, so batching does not change them
+    rows, seeds, starts = [], [], []
+    for k in tqdm(range(len(zones)), f"{predictor.name}: zones", disable=not progress):
+        sl = slice(k * per_zone, (k + 1) * per_zone)
+        r, sd, st = predictor.run(checkpoint, values[sl], rngs[sl], False)
+        rows.append(r)
+        seeds.append(sd)
+        starts += list(st)
+    rows, seeds = np.concatenate(rows), np.concatenate(seeds)
     names = [f"{predictor.name}_{z}_{i % per_zone:02d}" for i, z in enumerate(zl)]
     motions = _motions(checkpoint, rows, seeds, starts, names)
     return [

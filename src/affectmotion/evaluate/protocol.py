@@ -61,6 +61,7 @@ class ClipFeatures:
     window_s: float = WINDOW_S
     hop_s: float = HOP_S
     invalid: list[str] = field(default_factory=list)
+    invalid_zones: list[str | None] = field(default_factory=list)
 
     @property
     def n_clips(self) -> int:
@@ -100,6 +101,7 @@ class ClipFeatures:
             self.window_s,
             self.hop_s,
             list(self.invalid),
+            list(self.invalid_zones),
         )
 
     def labelled(self) -> ClipFeatures:
@@ -119,11 +121,14 @@ def featurise(
     ``.group``). Clips too short for a window keep their entry but contribute no rows; clips
     with non-finite positions (a diverged generation) are left out and listed in ``invalid``."""
     xs, clip_idx, names, groups, zones, ys, bodies, starts = [], [], [], [], [], [], [], []
-    invalid = []
+    invalid, invalid_zones = [], []
     for c in tqdm(clips, desc, disable=not progress, leave=False):
         body = to_body(c.motion, fps, units, name=c.name)
         if not np.all(np.isfinite(body.positions)) or np.abs(body.positions).max() > 1e6:
             invalid.append(c.name)
+            v, a = c.labels.get("valence"), c.labels.get("arousal")
+            ok = v is not None and a is not None
+            invalid_zones.append(zone_code(level_of(float(v)), level_of(float(a))) if ok else None)
             continue
         wf = window_features(body, window_s, hop_s)
         xs.append(wf.values)
@@ -149,6 +154,7 @@ def featurise(
         window_s,
         hop_s,
         invalid,
+        invalid_zones,
     )
 
 
@@ -427,12 +433,19 @@ def score_clips(
         ref, cand.x, rec.x, cand.bodies, rec.bodies, coords, rec_coords, rng
     )
     per_zone = {}
-    zones_present = sorted({z for z in cand.zones if z}, key=ZONE_ORDER.index)
+    zones_present = sorted(
+        {z for z in [*cand.zones, *cand.invalid_zones] if z}, key=ZONE_ORDER.index
+    )
     for zone in zones_present:
         cz = [c for c in range(cand.n_clips) if cand.zones[c] == zone]
         rz = [c for c in range(rec.n_clips) if rec.zones[c] == zone]
+        n_bad = sum(1 for z in cand.invalid_zones if z == zone)
+        if not cz:
+            per_zone[zone] = {"n_clips": 0, "diverged": n_bad, "recorded_clips": len(rz)}
+            continue
         entry: dict[str, object] = {
             "n_clips": len(cz),
+            "diverged": n_bad,
             "recorded_clips": len(rz),
             "zone_accuracy": M.accuracy([zone] * len(cz), [pred_zones[c] for c in cz]),
             "recognised_mean": values[cz].mean(axis=0).tolist(),
@@ -570,6 +583,7 @@ def assemble_report(
     summary = held_out_summary(ref.held)
     warnings = recogniser_warnings(summary["clips"])
     for s in sets:
+        warnings += [f"{s['name']}: {note}" for note in s.get("notes", [])]
         if s.get("diverged"):
             warnings.append(
                 f"{s['name']}: {len(s['diverged'])} clip(s) diverged (non-finite or huge "

@@ -273,11 +273,13 @@ SUMMARY_COLUMNS = (
     ("H(acc)", ("overall", "hellinger_acceleration")),
     ("H(jerk)", ("overall", "hellinger_jerk")),
     ("foot skate", ("foot_skating", "ratio")),
+    ("valid", ("valid_fraction",)),
     ("diversity", ("diversity",)),
     ("multimodality", ("multimodality",)),
 )
 ZONE_COLUMNS = (
     ("clips", ("n_clips",)),
+    ("diverged", ("diverged",)),
     ("zone acc", ("zone_accuracy",)),
     ("valence", ("recognised_mean",)),
     ("FID", ("fid",)),
