@@ -40,7 +40,7 @@ def parse_bvh(raw: bytes | str, path: str | Path | None = None) -> Motion:
         if b"\x00" in raw[:4096]:
             raise MocapFormatError(path, "not a text file (binary data)", 1)
         try:
-            text = raw.decode("utf-8")
+            text = raw.decode("utf-8-sig")  # some exporters write a byte-order mark
         except UnicodeDecodeError:
             try:
                 text = raw.decode("latin-1")
