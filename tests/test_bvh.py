@@ -349,6 +349,17 @@ def test_malformed_bvh_raises_with_file_and_line(bad_cases, tmp_path, case):
     assert str(err).startswith(f"{path}:{line}: ")
 
 
+def test_crlf_and_byte_order_mark_are_accepted(good_text, tmp_path):
+    ref = parse_bvh(good_text)
+    for name, data in [
+        ("crlf", good_text.replace("\n", "\r\n").encode()),
+        ("bom", b"\xef\xbb\xbf" + good_text.encode()),
+    ]:
+        path = tmp_path / f"{name}.bvh"
+        path.write_bytes(data)
+        np.testing.assert_array_equal(read_bvh(path).values, ref.values)
+
+
 def test_missing_file_is_a_format_error(tmp_path):
     with pytest.raises(MocapFormatError, match="cannot read") as info:
         read_bvh(tmp_path / "nope.bvh")
