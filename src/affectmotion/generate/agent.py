@@ -469,7 +469,9 @@ class Agent:
     """One agent: ``step(valence, arousal) -> Pose``, at whatever rate the caller runs.
 
     The same as a :class:`Crowd` of one (``crowd`` is it); with the same ``rng`` and the same
-    states it produces exactly the frames of ``generate(checkpoint, schedule, rng=rng)``."""
+    states it produces exactly the frames of ``generate(checkpoint, schedule, rng=rng)``.
+    ``stream=i`` gives it the generator of stream ``i`` of that ``rng`` (agent ``i`` of a crowd,
+    clip ``i`` of ``generate(..., count=C)``)."""
 
     def __init__(
         self,
@@ -481,11 +483,14 @@ class Agent:
         start: RootStart | None = None,
         record: bool = False,
         sampler: Sampler | None = None,
+        stream: int = 0,
     ) -> None:
+        if int(stream) < 0:
+            raise ConfigError(f"stream must be >= 0, got {stream}")
         self.crowd = Crowd(
             checkpoint,
             1,
-            rng,
+            stream_rngs(rng, int(stream) + 1)[-1:],
             n_gibbs,
             init_noise,
             seed_motion,

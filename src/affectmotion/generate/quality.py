@@ -2,7 +2,8 @@
 
 Everything is measured on joint positions in the *body frame*: the root's ground position is
 subtracted and the heading removed (rotation about +Y), so a figure walking in circles and one
-walking straight compare equally. For point-cloud models the positions are the points.
+walking straight compare equally. BVH motions use the moving root joint (the first whose ground
+position changes) and the joints and end sites below it; point-cloud models use every point.
 
 - walking speed: the root's ground speed (file units per second);
 - joint speed: mean over joints of the body-frame joint speed (units per second);
@@ -43,7 +44,19 @@ def _positions_and_heading(motion: Motion | PointMotion) -> tuple[np.ndarray, np
             "fejk,ek->fej", rot[:, sk.end_parents], sk.end_offsets
         )
         pos = np.concatenate([pos, ends], axis=1)
-    return pos, psi, root
+    # the body: the moving root and everything below it (a static world anchor such as
+    # Bandai's joint_Root above the hips is not part of the figure)
+    parents = sk.point_parents(True)
+    body = [p for p in range(len(parents)) if _below(parents, p, root)]
+    return pos[:, body], psi, body.index(root)
+
+
+def _below(parents: np.ndarray, p: int, root: int) -> bool:
+    while p >= 0:
+        if p == root:
+            return True
+        p = int(parents[p])
+    return False
 
 
 def body_frame(motion: Motion | PointMotion) -> tuple[np.ndarray, np.ndarray]:

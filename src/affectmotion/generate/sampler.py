@@ -199,7 +199,8 @@ class _FCRBMKernel:
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     """In-place logistic function (float32): ``1 / (1 + exp(-x))``."""
     np.negative(x, out=x)
-    np.exp(x, out=x)
+    with np.errstate(over="ignore"):  # exp(-x) = inf for very negative x: sigmoid 0
+        np.exp(x, out=x)
     x += 1.0
     np.reciprocal(x, out=x)
     return x
@@ -309,7 +310,7 @@ class Sampler:
         z = np.asarray(z, dtype=_F32)
         if z.shape[-1:] != (self.n_context,):
             raise ConfigError(f"context rows must have {self.n_context} values, got {z.shape}")
-        z = np.ascontiguousarray(np.broadcast_to(z, (B, self.n_context)))
+        z = np.array(np.broadcast_to(z, (B, self.n_context)), dtype=_F32, order="C")
         if len(rngs) != B:
             raise ConfigError(f"{B} streams need {B} generators, got {len(rngs)}")
         return self.kernel.step(past, z, rngs)
@@ -332,7 +333,8 @@ class Streams:
         if not np.all(np.isfinite(seed_rows)):
             raise ConfigError("seed rows contain NaN or infinity")
         self.sampler = sampler
-        self.past = np.ascontiguousarray(seed_rows[:, -N:].reshape(len(seed_rows), N * D))
+        # a copy: the streams shift their pasts in place
+        self.past = np.array(seed_rows[:, -N:].reshape(len(seed_rows), N * D), copy=True)
         self.rngs = list(rngs)
         if len(self.rngs) != len(self.past):
             raise ConfigError(f"{len(self.past)} streams need as many generators")

@@ -1,0 +1,147 @@
+"""Live agents: step(valence, arousal) -> a usable pose, exactly the frames of batch generation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from _generate_helpers import random_checkpoint
+from affectmotion.errors import ConfigError
+from affectmotion.generate.agent import Agent, Crowd
+from affectmotion.generate.export import generation_motions
+from affectmotion.generate.sampler import generate
+from affectmotion.generate.schedule import constant, transition
+from affectmotion.representation.root import RootStart
+
+GIBBS = 8
+
+
+@pytest.fixture(scope="module")
+def ckpt(data_root: Path):
+    return random_checkpoint(data_root)
+
+
+@pytest.mark.parametrize(
+    "schedule",
+    [constant(0.4, 0.9), transition([1, 1], [-1.5, -1.5], hold=6, frames=12)],
+    ids=["constant", "ramp"],
+)
+def test_agent_steps_give_exactly_the_frames_of_batch_generation(ckpt, schedule) -> None:
+    T = 30
+    gen = generate(ckpt, schedule, T, rng=1234, n_gibbs=GIBBS)
+    agent = Agent(ckpt, rng=1234, n_gibbs=GIBBS)
+    values = schedule.values(T)
+    poses = [agent.step(*values[t]) for t in range(T)]
+    rows = np.stack([p.row for p in poses])
+    assert np.array_equal(rows, gen.rows[0])  # bit for bit
+    assert agent.zone == gen.zones[0] and agent.frame == T
+    # the poses are those of the exported clip
+    motion = generation_motions(ckpt, gen)[0]
+    pos = motion.positions(include_end_sites=True)
+    np.testing.assert_allclose(np.stack([p.positions for p in poses]), pos, atol=1e-6)
+    np.testing.assert_allclose(np.stack([p.channels for p in poses]), motion.values, atol=1e-6)
+
+
+def test_a_crowd_gives_the_frames_of_batch_generation_per_agent(ckpt) -> None:
+    B, T = 5, 12
+    rng = np.random.default_rng(0)
+    values = rng.uniform(-1.5, 1.5, size=(B, T, 2)).astype(np.float32)
+    gen = generate(ckpt, values, T, count=B, rng=99, n_gibbs=GIBBS)
+    crowd = Crowd(ckpt, B, rng=99, n_gibbs=GIBBS)
+    rows = np.stack([crowd.step(values[:, t, 0], values[:, t, 1]).rows for t in range(T)], 1)
+    assert np.array_equal(rows, gen.rows)
+    assert crowd.zones == gen.zones
+    # stream i of a crowd is agent i on its own (up to float rounding of batched products)
+    solo = Agent(ckpt, rng=99, stream=3, n_gibbs=GIBBS)
+    solo_rows = np.stack([solo.step(*values[3, t]).row for t in range(T)])
+    np.testing.assert_allclose(solo_rows, rows[3], rtol=1e-4, atol=1e-4)
+
+
+def test_a_pose_is_consistent_and_usable_at_once(ckpt) -> None:
+    sk = ckpt.representation.skeleton_
+    agent = Agent(ckpt, rng=5, n_gibbs=GIBBS, start=RootStart(heading=0.7, x=100.0, z=-50.0))
+    for _ in range(10):
+        pose = agent.step(0.0, 0.5)
+    J = sk.n_joints
+    assert pose.rotations.shape == (J, 3, 3) and pose.quaternions.shape == (J, 4)
+    assert pose.channels.shape == (sk.n_channels,)
+    assert pose.positions.shape == (J + len(sk.end_parents), 3)
+    # rotations are rotations, quaternions are the same rotations, Euler channels too
+    eye = np.einsum("jab,jcb->jac", pose.rotations, pose.rotations)
+    np.testing.assert_allclose(eye, np.broadcast_to(np.eye(3), eye.shape), atol=1e-9)
+    np.testing.assert_allclose(
+        Rotation.from_quat(pose.quaternions).as_matrix(), pose.rotations, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        sk.local_rotations(pose.channels[None])[0], pose.rotations, atol=1e-9
+    )
+    # the positions are the skeleton's forward kinematics of the channels
+    fk = sk.forward_kinematics(pose.channels[None], include_end_sites=True)[0]
+    np.testing.assert_allclose(pose.positions, fk, atol=1e-6)
+    mover = ckpt.representation.mover_
+    np.testing.assert_allclose(pose.root_position, pose.positions[mover], atol=1e-9)
+    np.testing.assert_allclose(pose.root_rotation[:, 1] @ [0, 1, 0], pose.root_rotation[1, 1])
+    # the trajectory starts where it was told to (within ten frames of walking)
+    assert np.hypot(pose.root_position[0] - 100.0, pose.root_position[2] + 50.0) < 300.0
+    assert pose.frame == 9 and np.allclose(pose.context, [0.0, 0.5])
+
+
+def test_bone_lengths_of_poses_are_the_skeletons(ckpt) -> None:
+    sk = ckpt.representation.skeleton_
+    crowd = Crowd(ckpt, 3, rng=2, n_gibbs=GIBBS)
+    for _ in range(5):
+        poses = crowd.step([1.0, 0.0, -1.0], 0.5)
+    parents = sk.point_parents(True)
+    lengths = np.concatenate([sk.bone_lengths(), np.linalg.norm(sk.end_offsets, axis=1)])
+    for i in range(len(crowd)):
+        p = poses[i].positions
+        got = np.linalg.norm(p[1:] - p[parents[1:]], axis=1)
+        # joints with position channels (the moving root) have no fixed bone
+        fixed = [
+            k for k in range(1, len(parents)) if k >= sk.n_joints or not sk.position_columns(k)
+        ]
+        np.testing.assert_allclose(got[np.array(fixed) - 1], lengths[fixed], atol=1e-6)
+
+
+def test_the_agent_keeps_its_history_and_can_be_reset(ckpt) -> None:
+    agent = Agent(ckpt, rng=3, n_gibbs=GIBBS, record=True)
+    rows = [agent.step(-1, -1).row for _ in range(8)]
+    assert agent.zone == "LVLA"
+    assert np.array_equal(agent.history, np.stack(rows[-6:]))
+    assert np.array_equal(agent.rows(), np.stack(rows))
+    m = agent.motion()
+    assert m.n_frames == 8
+    agent.reset()
+    pose = agent.step(1, 1)
+    assert agent.zone == "HVHA" and agent.frame == 1 and pose.frame == 0
+    assert np.hypot(pose.root_position[0], pose.root_position[2]) < 50.0  # back at the start
+
+
+def test_agents_can_join_and_leave_a_crowd(ckpt) -> None:
+    crowd = Crowd(ckpt, 2, rng=8, n_gibbs=GIBBS)
+    first = [crowd.step(0, 0).rows.copy() for _ in range(3)]
+    i = crowd.add(np.random.default_rng(77))
+    assert i == 2 and len(crowd) == 3
+    poses = crowd.step([0, 0, 1], [0, 0, 1])
+    assert len(poses) == 3 and crowd.zones[2] == "HVHA"
+    crowd.remove(0)
+    assert len(crowd) == 2
+    poses = crowd.step(0, 0)
+    assert poses.rows.shape == (2, ckpt.representation.n_dims_)
+    assert np.all(np.isfinite(poses.positions)) and first[0].shape[0] == 2
+
+
+def test_bad_calls_are_refused(ckpt) -> None:
+    agent = Agent(ckpt, rng=0, n_gibbs=GIBBS)
+    with pytest.raises(ConfigError, match="2 dimensions"):
+        agent.step(0.0, 0.0, 1.0)
+    with pytest.raises(ConfigError, match="finite"):
+        agent.step(float("nan"), 0.0)
+    crowd = Crowd(ckpt, 2, rng=0, n_gibbs=GIBBS)
+    with pytest.raises(ConfigError):
+        crowd.step_context(np.zeros((3, 2)))
+    with pytest.raises(ConfigError, match="record"):
+        crowd.rows(0)

@@ -1,0 +1,217 @@
+"""The batched Gibbs sampler: the paper's procedure, exactly, for many independent streams."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from _generate_helpers import random_checkpoint, walk_paths
+from affectmotion.errors import ConfigError
+from affectmotion.generate.sampler import (
+    Sampler,
+    generate,
+    nearest_zone,
+    pick_seed,
+    reference_next,
+    seed_rows_from_motion,
+    stream_rngs,
+)
+from affectmotion.generate.schedule import constant, transition
+from affectmotion.mocap.bvh import read_bvh
+from affectmotion.model.backend import get_backend, torch_available
+from affectmotion.model.baselines import CRBM, CRBMConfig
+from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+
+
+def random_model(seed: int = 0, learn_R: bool = False, D: int = 12, H: int = 20, F: int = 16):
+    cfg = FCRBMConfig(
+        n_visible=D, n_context=2, n_hidden=H, n_factors=F, order=3, learn_R=learn_R,
+        n_features=4 if learn_R else None,
+    )  # fmt: skip
+    m = FCRBM.init(cfg, np.random.default_rng(seed))
+    for k in m.params:
+        m.params[k] *= np.float32(20.0)  # make every term matter
+    return m
+
+
+def inputs(m, B: int, seed: int = 1, same_context: bool = False):
+    rng = np.random.default_rng(seed)
+    past = rng.standard_normal((B, m.order, m.n_visible)).astype(np.float32)
+    z = (1 + 2 * rng.random((1 if same_context else B, 2))).astype(np.float32)
+    return past, np.broadcast_to(z, (B, 2)).copy()
+
+
+@pytest.mark.parametrize("B", [1, 5])
+@pytest.mark.parametrize("same_context", [False, True])
+@pytest.mark.parametrize("method", ["auto", "factored"])
+@pytest.mark.parametrize("learn_R", [False, True])
+def test_fast_kernel_equals_the_plain_loop_over_the_model_equations(
+    B: int, same_context: bool, method: str, learn_R: bool
+) -> None:
+    m = random_model(learn_R=learn_R)
+    past, z = inputs(m, B, same_context=same_context)
+    fast = Sampler(m, n_gibbs=7, method=method).step(past, z, stream_rngs(3, B))
+    plain = reference_next(m, past, z, stream_rngs(3, B), n_gibbs=7)
+    assert fast.shape == (B, m.n_visible) and fast.dtype == np.float32
+    assert np.abs(plain).max() > 0.1  # a non-trivial output
+    np.testing.assert_allclose(fast, plain, rtol=1e-4, atol=1e-4)
+
+
+def test_one_stream_draws_exactly_what_the_models_predict_next_draws() -> None:
+    m = random_model()
+    past, z = inputs(m, 1)
+    ours = Sampler(m, n_gibbs=30).step(past, z, stream_rngs(5, 1))
+    theirs = m.predict_next(past, z, stream_rngs(5, 1)[0], n_gibbs=30)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-4, atol=1e-4)
+
+
+def test_every_step_samples_binary_hiddens_with_the_right_probabilities() -> None:
+    """With the plain loop as the oracle: the number of Gibbs steps and the start noise
+    matter (a wrong count or noise gives another frame)."""
+    m = random_model()
+    past, z = inputs(m, 3)
+    a = Sampler(m, n_gibbs=4).step(past, z, stream_rngs(1, 3))
+    b = Sampler(m, n_gibbs=5).step(past, z, stream_rngs(1, 3))
+    c = Sampler(m, n_gibbs=0, init_noise=0.5).step(past, z, stream_rngs(1, 3))
+    d = Sampler(m, n_gibbs=0, init_noise=0.05).step(past, z, stream_rngs(1, 3))
+    assert not np.allclose(a, b) and not np.allclose(c, d)
+    np.testing.assert_allclose(
+        c, reference_next(m, past, z, stream_rngs(1, 3), 0, 0.5), rtol=1e-4, atol=1e-4
+    )
+
+
+def test_zero_gibbs_steps_is_one_mean_field_step_from_the_noisy_start() -> None:
+    m = random_model()
+    past, z = inputs(m, 2)
+    rngs = stream_rngs(9, 2)
+    out = Sampler(m, n_gibbs=0).step(past, z, rngs)
+    noise = np.stack([g.standard_normal(m.n_visible, dtype=np.float32) for g in stream_rngs(9, 2)])
+    c = m.condition(past.reshape(2, -1), z)
+    v0 = past[:, -1] + np.float32(0.05) * noise
+    want = m.visible_mean(m.hidden_probs(v0, c), c)
+    np.testing.assert_allclose(out, want, rtol=1e-4, atol=1e-5)
+
+
+def test_a_stream_does_not_depend_on_the_streams_beside_it() -> None:
+    m = random_model()
+    past, z = inputs(m, 4)
+    s = Sampler(m, n_gibbs=10)
+    all4 = s.streams(past, stream_rngs(11, 4)).run(np.repeat(z[:, None], 6, axis=1))
+    first2 = s.streams(past[:2], stream_rngs(11, 2)).run(np.repeat(z[:2, None], 6, axis=1))
+    np.testing.assert_allclose(all4[:2], first2, rtol=1e-4, atol=1e-4)
+    assert not np.allclose(all4[0], all4[1])
+
+
+def test_streams_keep_the_last_n_frames_oldest_first() -> None:
+    m = random_model()
+    past, z = inputs(m, 2)
+    st = Sampler(m, n_gibbs=3).streams(past, stream_rngs(0, 2))
+    a = st.step(z)
+    b = st.step(z)
+    D = m.n_visible
+    expect = np.concatenate([past[:, 2:].reshape(2, -1), a, b], axis=1)
+    assert np.array_equal(st.past, expect[:, -m.order * D :])
+    assert st.frames == 2
+
+
+def test_generic_models_use_their_own_equations() -> None:
+    cfg = CRBMConfig(n_visible=8, n_context=2, n_hidden=10, order=2)
+    crbm = CRBM.init(cfg, np.random.default_rng(0)) if hasattr(CRBM, "init") else None
+    if crbm is None:
+        pytest.skip("CRBM has no init")
+    past = np.random.default_rng(1).standard_normal((3, 2, 8)).astype(np.float32)
+    z = np.full((3, 2), 2.0, np.float32)
+    s = Sampler(crbm, n_gibbs=5)
+    assert type(s.kernel).__name__ == "_GenericKernel"
+    a = s.step(past, z, stream_rngs(2, 3))
+    np.testing.assert_array_equal(a, reference_next(crbm, past, z, stream_rngs(2, 3), 5))
+
+
+@pytest.mark.skipif(not torch_available(), reason="PyTorch is not installed")
+def test_the_torch_backend_gives_the_same_frames() -> None:
+    m = random_model()
+    past, z = inputs(m, 3)
+    mt = m.to(get_backend("torch"))
+    a = Sampler(m, n_gibbs=6).step(past, z, stream_rngs(4, 3))
+    b = Sampler(mt, n_gibbs=6).step(past, z, stream_rngs(4, 3))
+    np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)
+
+
+def test_stream_generators() -> None:
+    a = [g.random() for g in stream_rngs(7, 3)]
+    b = [g.random() for g in stream_rngs(7, 5)]
+    assert a == b[:3] and len(set(b)) == 5
+    c = [g.random() for g in stream_rngs(np.random.default_rng(7), 3)]
+    assert c == a  # an int seed and default_rng(seed) are the same
+    with pytest.raises(ConfigError):
+        stream_rngs("seed", 2)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError):
+        stream_rngs([np.random.default_rng(0)], 2)
+
+
+def test_bad_arguments_are_refused() -> None:
+    m = random_model()
+    past, z = inputs(m, 2)
+    with pytest.raises(ConfigError, match="Gibbs"):
+        Sampler(m, n_gibbs=-1)
+    with pytest.raises(ConfigError, match="past"):
+        Sampler(m).step(past[:, :2], z, stream_rngs(0, 2))
+    with pytest.raises(ConfigError, match="generators"):
+        Sampler(m).step(past, z, stream_rngs(0, 1))
+    with pytest.raises(ConfigError, match="context"):
+        Sampler(m).step(past, np.ones((2, 3), np.float32), stream_rngs(0, 2))
+
+
+# -- seeding and batch generation with a real representation -------------------------------
+@pytest.fixture(scope="module")
+def ckpt(data_root: Path):
+    return random_checkpoint(data_root)
+
+
+def test_seed_windows_come_from_the_nearest_zone(ckpt) -> None:
+    assert set(ckpt.seeds) == {"HVHA", "LVLA", "NVNA"}
+    assert nearest_zone(ckpt, np.array([1.4, 0.9])) == "HVHA"
+    assert nearest_zone(ckpt, np.array([-0.9, -2.0])) == "LVLA"
+    assert nearest_zone(ckpt, np.array([0.1, 0.2])) == "NVNA"
+    rows, zone, source = pick_seed(ckpt, np.array([1.0, 1.0]), np.random.default_rng(0))
+    assert zone == "HVHA" and "happy" in source
+    assert rows.shape == (6, ckpt.representation.n_dims_)
+    assert any(np.array_equal(rows, w) for w in ckpt.seeds["HVHA"].windows)
+
+
+def test_generate_is_repeatable_and_streams_are_independent(ckpt) -> None:
+    sched = transition([1, 1], [-1, -1], hold=5, frames=10)
+    a = generate(ckpt, sched, 20, count=3, rng=42, n_gibbs=5)
+    b = generate(ckpt, sched, 20, count=3, rng=42, n_gibbs=5)
+    c = generate(ckpt, sched, 20, count=3, rng=43, n_gibbs=5)
+    one = generate(ckpt, sched, 20, count=1, rng=42, n_gibbs=5)
+    assert a.rows.shape == (3, 20, ckpt.representation.n_dims_)
+    assert np.array_equal(a.rows, b.rows)
+    assert not np.allclose(a.rows, c.rows)
+    np.testing.assert_allclose(a.rows[0], one.rows[0], rtol=1e-4, atol=1e-4)
+    assert a.zones == ["HVHA"] * 3 and np.allclose(a.context[0, -1], [-1, -1])
+    assert np.all(np.isfinite(a.rows))
+
+
+def test_generate_from_a_seed_clip_starts_where_it_ends(ckpt, data_root: Path) -> None:
+    clip = read_bvh(walk_paths(data_root)[0])
+    rows = seed_rows_from_motion(ckpt, clip)
+    assert np.allclose(rows, ckpt.representation.transform(clip)[-6:])
+    g = generate(ckpt, constant(0, 0), 4, rng=0, n_gibbs=2, seed_motion=clip)
+    assert g.zones == [None] and np.array_equal(g.seed_rows[0], rows)
+    end = ckpt.representation.root_start(clip.slice(clip.n_frames - 1, clip.n_frames))
+    assert g.starts[0] == end
+    with pytest.raises(ConfigError, match="at least 6"):
+        seed_rows_from_motion(ckpt, clip.slice(0, 3))
+
+
+def test_generate_checks_its_arguments(ckpt) -> None:
+    with pytest.raises(ConfigError, match="count"):
+        generate(ckpt, constant(0, 0), 5, count=0)
+    with pytest.raises(ConfigError, match="2 values"):
+        generate(ckpt, np.zeros((5, 3)), 5)
+    with pytest.raises(ConfigError, match="dominance"):
+        generate(ckpt, constant(0, 0, 1, names=("valence", "arousal", "dominance")).select(
+            ("dominance",)), 5)  # fmt: skip
