@@ -143,16 +143,26 @@ def test_clients_have_their_own_agents_and_steering(checkpoint) -> None:
             await a.send_str(json.dumps({"type": "pause", "paused": True}))
             await texts_until(a, lambda m: m.get("paused") is True)
             await asyncio.sleep(0.3)
+            last = fa[-1]
             while True:  # drain frames sent before the pause took effect
                 try:
                     msg = await a.receive(timeout=0.2)
                 except TimeoutError:
                     break
                 assert msg.type in (aiohttp.WSMsgType.BINARY, aiohttp.WSMsgType.TEXT)
+                if msg.type == aiohttp.WSMsgType.BINARY:
+                    last = protocol.decode_frame(msg.data)
             fb2, _ = await collect(b, 15)
             with pytest.raises(TimeoutError):
                 await a.receive(timeout=0.4)
             assert len(fb2) == 15
+            # resume: frames go on from where the figure stood, numbered on
+            await a.send_str(json.dumps({"type": "pause", "paused": False}))
+            fa2, _ = await collect(a, 3)
+            assert fa2[0][0] == last[0] + 1
+            root = ha["root"]
+            gap = np.linalg.norm(fa2[0][4][root, [0, 2]] - last[4][root, [0, 2]])
+            assert gap < 0.25 * ha["height"]
             # reset: a notice, frames continue
             await b.send_str(json.dumps({"type": "reset"}))
             notice = await texts_until(b, lambda m: m["type"] == "notice")

@@ -44,6 +44,8 @@ SAMPLE_FRAMES = 12
 #: whose root moves more than this many heights per second, has left the model's range ...
 STRAY_HEIGHTS = 1.0
 STRAY_SPEED_HEIGHTS = 10.0
+#: ... or one of whose points is farther than this many heights from the root ...
+STRAY_REACH_HEIGHTS = 1.5
 #: ... and is reset after this many seconds out of range.
 STRAY_SECONDS = 0.5
 
@@ -187,7 +189,9 @@ class Hub:
             names, parents, root = [f"p{i}" for i in range(P)], np.full(P, -1), 0
         self.n_points = P
         self.root_height = float(np.median(pos[:, root, 1]))
-        return figure_info(names, parents, pos, root)
+        info = figure_info(names, parents, pos, root)
+        self._visible = np.setdiff1d(np.arange(P), info["hidden"]) if info["hidden"] else None
+        return info
 
     def describe(self) -> str:
         cfg = self.checkpoint.model.config
@@ -310,11 +314,14 @@ class Hub:
 
     def _stray(self, s: Session, p: np.ndarray, root: np.ndarray) -> bool:
         """True when a session's agent has been out of range long enough to be reset (or
-        produced NaN/inf); counts the frames it spends out of range."""
+        produced NaN/inf); counts the frames it spends out of range. Hidden points (a static
+        BVH root at the origin) are not part of the figure and are not checked."""
         if not (np.isfinite(p).all() and np.isfinite(root).all()):
             return True
         H = self.figure["height"]
         out = abs(float(root[1]) - self.root_height) > STRAY_HEIGHTS * H
+        body = p[self._visible] if self._visible is not None else p
+        out = out or float(np.abs(body - root).max()) > STRAY_REACH_HEIGHTS * H
         if s.last_root is not None:
             step = float(np.hypot(*(root[[0, 2]] - s.last_root[[0, 2]])))
             out = out or step > STRAY_SPEED_HEIGHTS * H / self.fps

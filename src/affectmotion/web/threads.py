@@ -37,21 +37,48 @@ def loaded_openblas() -> list[str]:
     return sorted(paths)
 
 
-def limit_blas_threads(n: int) -> list[str]:
-    """Set every loaded OpenBLAS to ``n`` threads; returns the libraries changed (empty when
-    none was found or the platform does not allow it)."""
-    changed = []
+_GETTERS = (
+    "scipy_openblas_get_num_threads64_",
+    "scipy_openblas_get_num_threads_64_",
+    "scipy_openblas_get_num_threads",
+    "openblas_get_num_threads64_",
+    "openblas_get_num_threads",
+)
+
+
+def _call_first(lib: ctypes.CDLL, names: tuple[str, ...], *args: int) -> int | None:
+    for name in names:
+        fn = getattr(lib, name, None)
+        if fn is not None:
+            fn.argtypes = [ctypes.c_int] * len(args)
+            fn.restype = ctypes.c_int if not args else None
+            out = fn(*args)
+            return 0 if args else int(out)
+    return None
+
+
+def blas_threads() -> dict[str, int]:
+    """Threads of every loaded OpenBLAS, by library path."""
+    out = {}
     for path in loaded_openblas():
         try:
-            lib = ctypes.CDLL(path)
+            n = _call_first(ctypes.CDLL(path), _GETTERS)
         except OSError:
             continue
-        for name in _SETTERS:
-            fn = getattr(lib, name, None)
-            if fn is not None:
-                fn.argtypes = [ctypes.c_int]
-                fn.restype = None
-                fn(int(n))
-                changed.append(path)
-                break
+        if n is not None:
+            out[path] = n
+    return out
+
+
+def limit_blas_threads(n: int, libraries: list[str] | None = None) -> list[str]:
+    """Set every loaded OpenBLAS (or those of ``libraries``) to ``n`` threads; returns the
+    libraries changed (empty when none was found or the platform does not allow it)."""
+    changed = []
+    for path in loaded_openblas() if libraries is None else libraries:
+        try:
+            done = _call_first(ctypes.CDLL(path), _SETTERS, int(n))
+        except OSError:
+            continue
+        if done is not None:
+            changed.append(path)
     return changed

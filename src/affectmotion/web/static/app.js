@@ -36,7 +36,7 @@
     file: null, // {info, pos: Float32Array, frames, fps, start}
     recv: [], // arrival times for the frame-rate readout
     draws: [],
-    cam: { yaw: 40 * Math.PI / 180, pitch: 12 * Math.PI / 180, tx: null, tz: null },
+    cam: { yaw: 40 * Math.PI / 180, pitch: 12 * Math.PI / 180, tx: null, tz: null, px: 0, pz: 0, facing: 0 },
     drag: null,
   };
 
@@ -301,17 +301,28 @@
     const rx = pose[r], rz = pose[r + 2];
     if (cam.tx === null || !isFinite(cam.tx) || Math.hypot(rx - cam.tx, rz - cam.tz) > fig.height * 4) {
       cam.tx = rx; cam.tz = rz;
+      cam.px = rx; cam.pz = rz; // where the walking direction was last measured from
+      if (!isFinite(cam.facing)) cam.facing = 0;
     } else {
       cam.tx += (rx - cam.tx) * 0.12;
       cam.tz += (rz - cam.tz) * 0.12;
+    }
+    // the camera keeps its angle to the walking direction (slowly, so steps do not sway it)
+    const dx = rx - cam.px, dz = rz - cam.pz;
+    if (Math.hypot(dx, dz) > fig.height * 0.25) {
+      let d = Math.atan2(dx, dz) - cam.facing;
+      d = Math.atan2(Math.sin(d), Math.cos(d));
+      cam.facing += d * 0.15;
+      cam.px = rx; cam.pz = rz;
     }
     const H = fig.height;
     const target = [cam.tx, fig.ground + 0.5 * H, cam.tz];
     const fov = 34 * Math.PI / 180;
     const focal = 0.5 * view.height / Math.tan(fov / 2);
     const dist = H * focal / (0.6 * view.height);
-    const dir = [Math.sin(cam.yaw) * Math.cos(cam.pitch), Math.sin(cam.pitch),
-      Math.cos(cam.yaw) * Math.cos(cam.pitch)];
+    const yaw = cam.yaw + cam.facing;
+    const dir = [Math.sin(yaw) * Math.cos(cam.pitch), Math.sin(cam.pitch),
+      Math.cos(yaw) * Math.cos(cam.pitch)];
     const eye = [target[0] + dist * dir[0], target[1] + dist * dir[1], target[2] + dist * dir[2]];
     const fwd = [-dir[0], -dir[1], -dir[2]];
     // right = fwd x up(0,1,0)
