@@ -1,0 +1,298 @@
+"""Generation benchmarks: speed at the paper's sizes, long-run stability, affect control and
+transitions.
+
+    python benchmarks/bench_generate.py speed [--threads 1] [--model M]
+    python benchmarks/bench_generate.py stability --model M [--frames 18000] [--data DIR]
+    python benchmarks/bench_generate.py control --model M [--data DIR]
+    python benchmarks/bench_generate.py transitions --model M [--data DIR]
+    python benchmarks/bench_generate.py all --model M
+
+``speed`` times the paper's sizes (D=66 for Bandai, H=400, F=300, N=6, 30 Gibbs steps; random
+weights unless ``--model``) for one stream (frames/s, latency per step) and crowds of 1, 16, 128
+and 512 agents (total frames/s), each against the plain NumPy loop over the model's equations in
+the same run. The other checks need a trained checkpoint; the training reference (joint ranges,
+speeds, pose variance, largest frame-to-frame change) comes from the checkpoint's training clips.
+``--threads N`` sets the BLAS thread count before NumPy loads (on a shared 2-core machine,
+multi-threaded BLAS spins against the other processes: 1 thread is usually fastest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+
+def _args() -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("what", choices=["speed", "stability", "control", "transitions", "all"])
+    p.add_argument("--model", help="trained checkpoint (required except for speed)")
+    p.add_argument("--data", default=None, help="data root (default: ../shared/data)")
+    p.add_argument("--frames", type=int, default=18000, help="frames per stability run")
+    p.add_argument("--threads", type=int, default=None, help="BLAS threads (set before NumPy)")
+    p.add_argument("--seconds", type=float, default=3.0, help="time per speed measurement")
+    p.add_argument("--seed", type=int, default=0)
+    return p.parse_args()
+
+
+ARGS = _args() if __name__ == "__main__" else None
+if ARGS is not None and ARGS.threads:
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(ARGS.threads)
+
+import numpy as np  # noqa: E402
+
+from affectmotion.corpus.clip import ZONES, zone_centre  # noqa: E402
+from affectmotion.generate import quality as Q  # noqa: E402
+from affectmotion.generate.export import generation_motions  # noqa: E402
+from affectmotion.generate.sampler import (  # noqa: E402
+    Sampler,
+    generate,
+    reference_next,
+    stream_rngs,
+)
+from affectmotion.generate.schedule import constant, transition  # noqa: E402
+from affectmotion.model.checkpoint import load_checkpoint  # noqa: E402
+from affectmotion.model.fcrbm import FCRBM, FCRBMConfig  # noqa: E402
+
+CORNERS = {"HVHA+": (1.5, 1.5), "HVLA+": (1.5, -1.5), "LVHA+": (-1.5, 1.5), "LVLA+": (-1.5, -1.5)}
+
+
+# -- speed -------------------------------------------------------------------------------------
+def _timed(fn, seconds: float, min_calls: int = 3) -> list[float]:
+    """Call ``fn`` repeatedly for about ``seconds``; the time of every call."""
+    times: list[float] = []
+    start = time.perf_counter()
+    while len(times) < min_calls or time.perf_counter() - start < seconds:
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def speed(model: FCRBM, seconds: float, seed: int) -> None:
+    cfg = model.config
+    D, H, F, N = cfg.n_visible, cfg.n_hidden, cfg.n_factors, cfg.order
+    print(f"speed: D={D} H={H} F={F} N={N}, 30 Gibbs steps + mean field, float32")
+    print(
+        f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'default')}"
+        f", {os.cpu_count()} CPUs"
+    )
+    rng = np.random.default_rng(seed)
+    sampler = Sampler(model, n_gibbs=30)
+    past1 = rng.standard_normal((1, N, D)).astype(np.float32)
+    z1 = np.float32([[2.5, 3.0]])
+
+    # one stream
+    st = sampler.streams(past1, stream_rngs(seed, 1))
+    lat = np.array(_timed(lambda: st.step(z1), seconds))
+    rngs = stream_rngs(seed, 1)
+    past = past1.reshape(1, -1).copy()
+
+    def plain_one() -> None:
+        v = reference_next(model, past, z1, rngs, 30)
+        past[:, :-D] = past[:, D:]
+        past[:, -D:] = v
+
+    plain = np.array(_timed(plain_one, seconds))
+    print("  (frames/s from the mean step time, and in brackets from the median: the median is")
+    print("   what the machine does when no other process takes the CPU away)")
+    print(
+        f"  one stream:  {1 / lat.mean():8.0f} [{1 / np.median(lat):6.0f}] frames/s  latency "
+        "per step mean "
+        f"{lat.mean() * 1e6:6.0f} us, median {np.median(lat) * 1e6:6.0f} us, "
+        f"p99 {np.percentile(lat, 99) * 1e6:6.0f} us"
+    )
+    print(
+        f"  plain loop:  {1 / plain.mean():8.0f} [{1 / np.median(plain):6.0f}] frames/s  latency "
+        f"per step mean {plain.mean() * 1e6:6.0f} us, median {np.median(plain) * 1e6:6.0f} us "
+        f"(speed-up {np.median(plain) / np.median(lat):.1f}x)"
+    )
+
+    # crowds: every agent in its own state (changing every frame) and all in one state
+    print("  crowd (total frames/s of model rows):")
+    for B in (1, 16, 128, 512):
+        _crowd(model, sampler, np.repeat(past1, B, axis=0), rng, seconds, seed)
+
+
+def _crowd(model, sampler, pastB, rng, seconds: float, seed: int) -> None:
+    B, D = len(pastB), model.config.n_visible
+    states = rng.uniform(-1.5, 1.5, size=(B, 2)).astype(np.float32)
+    zB = states + np.float32(2.0)  # the model coding
+    st = sampler.streams(pastB, stream_rngs(seed, B))
+    per = np.array(_timed(lambda: st.step(zB), seconds, 2))
+    shared = np.array(_timed(lambda: st.step(zB[0]), seconds, 2))
+    rngsB = stream_rngs(seed, B)
+    pB = pastB.reshape(B, -1).copy()
+
+    def plain() -> None:
+        v = reference_next(model, pB, zB, rngsB, 30)
+        pB[:, :-D] = pB[:, D:]
+        pB[:, -D:] = v
+
+    pl = np.array(_timed(plain, seconds, 2))
+    med = np.median(per)
+    print(
+        f"    {B:4d} agents: own states {B / per.mean():6.0f} [{B / med:6.0f}]  one state "
+        f"{B / shared.mean():6.0f} [{B / np.median(shared):6.0f}]  plain loop "
+        f"{B / pl.mean():6.0f} [{B / np.median(pl):6.0f}]  (median step {med * 1e3:7.2f} ms: "
+        f"{B / med / 30:5.0f} agents in real time at 30 fps)"
+    )
+
+
+def paper_model(seed: int) -> FCRBM:
+    cfg = FCRBMConfig(n_visible=66, n_context=2, n_hidden=400, n_factors=300, order=6)
+    m = FCRBM.init(cfg, np.random.default_rng(seed))
+    for k in m.params:
+        m.params[k] *= np.float32(3.0)
+    return m
+
+
+# -- quality -----------------------------------------------------------------------------------
+def training_reference(ckpt, data: str | None) -> Q.Reference:
+    from affectmotion.corpus import load_corpus
+
+    corpus = ckpt.meta.get("corpus")
+    if not corpus:
+        raise SystemExit("the checkpoint does not name its training corpus (meta.corpus)")
+    fps = float(ckpt.representation.fps_)
+    clips = load_corpus(corpus, data, fps=fps)
+    names = set(ckpt.meta.get("train_clips") or [c.name for c in clips])
+    motions = [c.motion for c in clips if c.name in names]
+    t0 = time.perf_counter()
+    ref = Q.reference(motions)
+    print(
+        f"training reference from {len(motions)} clips of {corpus} ({time.perf_counter() - t0:.0f}"
+        f" s): speed {ref.speed:.1f}/s, joint speed {ref.joint_speed:.1f}/s, per-second pose "
+        f"variance {ref.variance:.1f}, largest per-frame joint change {ref.max_change:.2f}"
+    )
+    return ref
+
+
+def states() -> dict[str, tuple[float, float]]:
+    out = {z: zone_centre(z) for z in ZONES}
+    out.update(CORNERS)
+    return out
+
+
+def stability(ckpt, ref: Q.Reference, frames: int, seed: int) -> bool:
+    print(f"stability: {frames} frames ({frames / ckpt.representation.fps_ / 60:.1f} min) each")
+    ok_all = True
+    for name, (v, a) in states().items():
+        t0 = time.perf_counter()
+        with np.errstate(all="ignore"):
+            gen = generate(ckpt, constant(v, a), frames, rng=seed, progress=False)
+        if not np.all(np.isfinite(gen.rows)):
+            bad = int(np.argmax(~np.isfinite(gen.rows[0]).all(axis=1)))
+            print(f"  {name:6s} ({v:+.1f}, {a:+.1f}): DIVERGED (NaN/inf from frame {bad})")
+            ok_all = False
+            continue
+        m = generation_motions(ckpt, gen)[0]
+        s = Q.stability(m, ref)
+        ok_all &= s.ok
+        print(
+            f"  {name:6s} ({v:+.1f}, {a:+.1f}): {'ok  ' if s.ok else 'FAIL'} "
+            f"worst excursion {s.worst_excess:6.2f} of the 3x box, slowest second "
+            f"{s.min_speed:5.2f} x training speed, stillest second {s.min_variance:5.2f} x "
+            f"training variance, mean speed {Q.walking_speed(m).mean():6.1f}/s "
+            f"({time.perf_counter() - t0:.0f} s)"
+        )
+    print(f"stability: {'all ok' if ok_all else 'NOT all ok'}")
+    return ok_all
+
+
+def control(ckpt, seed: int, frames: int = 900, warm: int = 90, count: int = 4) -> bool:
+    arousals = np.linspace(-1.5, 1.5, 7)
+    print(
+        f"control: mean walking speed / mean joint speed (units/s) over {frames} frames after "
+        f"{warm} of warm-up, {count} streams each"
+    )
+    print("  valence | " + " ".join(f"a={a:+.1f}".rjust(13) for a in arousals))
+    ok_all = True
+    for v in (-1.0, 0.0, 1.0):
+        speeds, jspeeds = [], []
+        for a in arousals:
+            with np.errstate(all="ignore"):
+                gen = generate(ckpt, constant(v, a), warm + frames, count=count, rng=seed)
+            ws, js = [], []
+            for m in generation_motions(ckpt, gen) if np.all(np.isfinite(gen.rows)) else []:
+                m = m.slice(warm, m.n_frames)
+                ws.append(Q.walking_speed(m).mean())
+                js.append(Q.joint_speed(m).mean())
+            speeds.append(float(np.mean(ws)) if ws else float("nan"))
+            jspeeds.append(float(np.mean(js)) if js else float("nan"))
+        mono = bool(np.all(np.diff(speeds) > 0) and np.all(np.diff(jspeeds) > 0))
+        ok_all &= mono
+        cells = " ".join(f"{s:6.1f}/{j:6.1f}" for s, j in zip(speeds, jspeeds, strict=True))
+        print(f"  {v:+7.1f} | {cells}  {'monotonic' if mono else 'NOT monotonic'}")
+    return ok_all
+
+
+def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
+    fps = float(ckpt.representation.fps_)
+    hold, ramp, after = round(5 * fps), round(2 * fps), round(10 * fps)
+    pairs = [("LVLA", "HVHA"), ("HVHA", "LVLA"), ("NVLA", "NVHA"), ("NVHA", "NVLA")]
+    print(
+        f"transitions: hold 5 s, ramp 2 s, then 10 s; per-frame change limit {ref.max_change:.2f}"
+    )
+    ok_all = True
+    for a, b in pairs:
+        sa, sb = zone_centre(a), zone_centre(b)
+        with np.errstate(all="ignore"):
+            gen = generate(ckpt, transition(sa, sb, hold, ramp), hold + ramp + after, rng=seed)
+            tgt = generate(ckpt, constant(*sb), 30 * round(fps), rng=seed + 1)
+        if not (np.all(np.isfinite(gen.rows)) and np.all(np.isfinite(tgt.rows))):
+            print(f"  {a} -> {b}: DIVERGED")
+            ok_all = False
+            continue
+        m = generation_motions(ckpt, gen)[0]
+        target = Q.per_second_speed(generation_motions(ckpt, tgt)[0].slice(90, 30 * round(fps)))
+        change = Q.frame_change(m)[hold - 1 : hold + ramp]
+        speed = Q.walking_speed(m)
+        win = round(fps)
+        end = hold + ramp
+        lo, hi = np.percentile(target, 10), np.percentile(target, 90)
+        reached = None
+        for t in range(end, len(speed) - win):
+            if lo <= speed[t : t + win].mean() <= hi:
+                reached = (t - end) / fps
+                break
+        ok = change.max() <= ref.max_change and reached is not None and reached <= 2.0
+        ok_all &= ok
+        print(
+            f"  {a} -> {b}: {'ok  ' if ok else 'FAIL'} largest change during the ramp "
+            f"{change.max():.2f}; target speed band {lo:.0f}-{hi:.0f}/s reached "
+            + (f"{reached:.1f} s after the ramp" if reached is not None else "never")
+        )
+    return ok_all
+
+
+def main() -> int:
+    args = ARGS
+    assert args is not None
+    if args.what == "speed":
+        model = load_checkpoint(args.model).model if args.model else paper_model(args.seed)
+        speed(model, args.seconds, args.seed)
+        return 0
+    if not args.model:
+        print("--model CHECKPOINT is needed for this benchmark", file=sys.stderr)
+        return 2
+    ckpt = load_checkpoint(args.model)
+    print(f"model {args.model}: {ckpt.model.config.to_dict()}, {len(ckpt.history)} epochs")
+    if args.what in ("speed", "all"):
+        speed(paper_model(args.seed), args.seconds, args.seed)
+    results = {}
+    ref = training_reference(ckpt, args.data) if args.what != "control" else None
+    if args.what in ("stability", "all"):
+        results["stability"] = stability(ckpt, ref, args.frames, args.seed)
+    if args.what in ("control", "all"):
+        results["control"] = control(ckpt, args.seed)
+    if args.what in ("transitions", "all"):
+        results["transitions"] = transitions(ckpt, ref, args.seed)
+    print("summary: " + ", ".join(f"{k} {'ok' if v else 'NOT ok'}" for k, v in results.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
