@@ -87,7 +87,9 @@ def test_bandai_walk_roundtrip_fitted_per_clip(bandai_walk):
 
 def test_bandai_walk_roundtrip_fitted_on_all(bandai_rep, bandai_walk):
     worst = max(_check_bvh_roundtrip(bandai_rep, m, own_skeleton=True) for m in bandai_walk)
-    assert worst < 1e-2
+    # the issue's bound. Bone-offset position channels are held at the first fitted clip's
+    # values; dataset-1_walk_normal_002's LowerLeg_R offset differs from them by 0.04 cm.
+    assert worst < 0.1
 
 
 def test_bandai_walk_is_body_centric(bandai_rep, bandai_walk):

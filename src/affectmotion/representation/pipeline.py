@@ -9,10 +9,11 @@ BVH motions: the *mover* is the first joint with position channels whose rotatio
 ``Hips`` under ``joint_Root``; MoDa: the root ``Hips``); its world transform (ancestors' motion
 included: a few Bandai files translate ``joint_Root`` instead of ``Hips``) becomes the
 body-centric root (:mod:`~affectmotion.representation.root`); every other joint's rotation becomes
-an exponential map (:mod:`~affectmotion.representation.expmap`); the remaining position channels
-are kept as they are. The mover's ancestors are not part of the body: they are no features, and
-the inverse holds their channels at the values of the first fitted frame, so body joints come back
-exactly while an ancestor that moved in the original stays put.
+an exponential map (:mod:`~affectmotion.representation.expmap`). The other joints' position
+channels (bone offsets: constant in every shared file but one, where two channels differ by
+0.04 cm) and the mover's ancestors' channels are not features: the inverse holds them at the
+values of the first fitted frame, so bone lengths stay fixed in generated motion, body joints come
+back exactly, and an ancestor that moved in the original stays put.
 
 Point clouds: the root point gets the same body-centric treatment, with the heading taken from the
 hip line, and every other point is expressed relative to the root in the heading frame.
@@ -38,7 +39,7 @@ from affectmotion.representation.root import (
     yaw_matrices,
 )
 
-STATE_VERSION = 1
+STATE_VERSION = 2
 CONSTANT_TOL = 1e-6  # a dimension whose range over the corpus is below this is constant
 STD_FLOOR = 1e-3  # in the dimension's own units: keeps near-constant dims from blowing up
 
@@ -147,18 +148,12 @@ class Representation:
             for j in range(sk.n_joints)
             if j != mover and j not in ancestors and sk.rotation_order(j)
         ]
-        # the ancestors' channels are not features: the inverse holds them at these values
-        anc_cols = sorted(
-            c for a in ancestors for c in sk.rotation_columns(a) + sk.position_columns(a)
-        )
-        self.ancestor_cols_ = anc_cols
-        self.ancestor_values_ = motions[0].values[0, anc_cols].copy()
-        # raw channels kept as they are: the other joints' position channels
-        raw_cols: list[int] = []
-        for j in range(sk.n_joints):
-            if j != mover and j not in ancestors:
-                raw_cols += sk.position_columns(j)
-        self.raw_cols_ = sorted(raw_cols)
+        # held channels are not features: the inverse sets them to these values. They are the
+        # ancestors' channels and the other joints' position channels (bone offsets).
+        held = [c for a in ancestors for c in sk.rotation_columns(a)]
+        held += [c for j in range(sk.n_joints) if j != mover for c in sk.position_columns(j)]
+        self.held_cols_ = sorted(held)
+        self.held_values_ = motions[0].values[0, self.held_cols_].copy()
 
     # -- names ---------------------------------------------------------------------------------
     def _raw_names(self) -> list[str]:
@@ -169,8 +164,6 @@ class Representation:
         sk = self.skeleton_
         names = root + [f"root.tilt.{a}" for a in "xyz"]
         names += [f"{sk.names[j]}.expmap.{a}" for j in self.rot_joints_ for a in "xyz"]
-        ch = sk.channel_names()
-        names += [ch[c] for c in self.raw_cols_]
         return names
 
     # -- features ------------------------------------------------------------------------------
@@ -187,9 +180,7 @@ class Representation:
         deltas = ground_deltas(psi, root_pos[:, [0, 2]])
         local = rot_local[:, self.rot_joints_]
         expmaps = matrices_to_expmap(local).reshape(m.n_frames, -1)
-        return np.concatenate(
-            [deltas, root_pos[:, 1:2], tilt, expmaps, m.values[:, self.raw_cols_]], axis=1
-        )
+        return np.concatenate([deltas, root_pos[:, 1:2], tilt, expmaps], axis=1)
 
     def _point_features(self, m: PointMotion) -> np.ndarray:
         pos = m.positions
@@ -261,8 +252,7 @@ class Representation:
         n = len(raw)
         values = np.zeros((n, sk.n_channels))
         n_rot = 3 * len(self.rot_joints_)
-        values[:, self.raw_cols_] = raw[:, 7 + n_rot :]
-        values[:, self.ancestor_cols_] = self.ancestor_values_
+        values[:, self.held_cols_] = self.held_values_
         # the mover's world transform, then its local channels under the (constant) ancestors
         r_world = yaw_matrices(psi) @ expmap_to_matrices(raw[:, 4:7])
         x_world = np.stack([ground[:, 0], height, ground[:, 1]], axis=1)
@@ -301,7 +291,7 @@ class Representation:
             "std": self.std_,
         }
         if self.kind_ == "bvh":
-            arrays["ancestor_values"] = self.ancestor_values_
+            arrays["held_values"] = self.held_values_
         meta: dict = {
             "version": STATE_VERSION,
             "kind": self.kind_,
@@ -321,8 +311,7 @@ class Representation:
                 mover=self.mover_,
                 ancestors=self.ancestors_,
                 rot_joints=self.rot_joints_,
-                raw_cols=self.raw_cols_,
-                ancestor_cols=self.ancestor_cols_,
+                held_cols=self.held_cols_,
             )
         return arrays, meta
 
@@ -342,12 +331,8 @@ class Representation:
             rep.mover_ = int(meta["mover"])
             rep.ancestors_ = [int(a) for a in meta["ancestors"]]
             rep.rot_joints_ = [int(j) for j in meta["rot_joints"]]
-            rep.raw_cols_ = [int(c) for c in meta["raw_cols"]]
-            # states written before ancestors were held fixed keep their channels in raw_cols
-            rep.ancestor_cols_ = [int(c) for c in meta.get("ancestor_cols", [])]
-            rep.ancestor_values_ = np.asarray(
-                arrays.get("ancestor_values", np.zeros(len(rep.ancestor_cols_))), dtype=np.float64
-            )
+            rep.held_cols_ = [int(c) for c in meta["held_cols"]]
+            rep.held_values_ = np.asarray(arrays["held_values"], dtype=np.float64)
         rep.keep_ = np.asarray(arrays["keep"]).astype(bool)
         rep.constants_ = np.asarray(arrays["constants"], dtype=np.float64)
         rep.mean_ = np.asarray(arrays["mean"], dtype=np.float64)
