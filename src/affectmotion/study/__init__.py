@@ -2,16 +2,19 @@
 2-D affect grid, store ratings in SQLite, export and analyse them as in the paper.
 """
 
-from affectmotion.study.manifest import SOURCE_KINDS, StudyClip, StudyManifest, load_manifest
-from affectmotion.study.stats import analyze, cronbach_alpha, mann_whitney, mean_ci
+from typing import Any
 
-__all__ = [
-    "SOURCE_KINDS",
-    "StudyClip",
-    "StudyManifest",
-    "analyze",
-    "cronbach_alpha",
-    "load_manifest",
-    "mann_whitney",
-    "mean_ci",
-]
+from affectmotion.study.manifest import SOURCE_KINDS, StudyClip, StudyManifest, load_manifest
+
+_STATS = ("analyze", "cronbach_alpha", "mann_whitney", "mean_ci")
+
+__all__ = ["SOURCE_KINDS", "StudyClip", "StudyManifest", "load_manifest", *_STATS]
+
+
+def __getattr__(name: str) -> Any:
+    # the statistics import scipy.stats (about a second): load them only when asked for
+    if name in _STATS:
+        from affectmotion.study import stats
+
+        return getattr(stats, name)
+    raise AttributeError(f"module 'affectmotion.study' has no attribute {name!r}")
