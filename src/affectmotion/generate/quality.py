@@ -27,7 +27,19 @@ from affectmotion.mocap.skeleton import Motion
 from affectmotion.representation.root import heading_of_rotations, yaw_matrices
 
 
-def _positions_and_heading(motion: Motion | PointMotion) -> tuple[np.ndarray, np.ndarray, int]:
+def root_joint(motion: Motion | PointMotion) -> int:
+    """The moving root: the first joint whose ground position changes (0 for point clouds or
+    a motion where nothing moves)."""
+    if isinstance(motion, PointMotion):
+        return 0
+    _, pos = motion.skeleton.world_transforms(motion.values)
+    moving = np.ptp(pos[:, :, [0, 2]], axis=0).sum(axis=1) > 1e-9
+    return int(np.argmax(moving)) if moving.any() else 0
+
+
+def _positions_and_heading(
+    motion: Motion | PointMotion, root: int | None = None
+) -> tuple[np.ndarray, np.ndarray, int]:
     """World positions (F, P, 3), heading (F,) and the root point index."""
     if isinstance(motion, PointMotion):
         pos = motion.positions
@@ -36,8 +48,9 @@ def _positions_and_heading(motion: Motion | PointMotion) -> tuple[np.ndarray, np
         return pos, _point_heading(pos, _find_hip_pair(motion.names)), 0
     sk = motion.skeleton
     rot, pos = sk.world_transforms(motion.values)
-    moving = np.ptp(pos[:, :, [0, 2]], axis=0).sum(axis=1)
-    root = int(np.argmax(moving > 1e-9)) if np.any(moving > 1e-9) else 0
+    if root is None:
+        moving = np.ptp(pos[:, :, [0, 2]], axis=0).sum(axis=1) > 1e-9
+        root = int(np.argmax(moving)) if moving.any() else 0
     psi = np.unwrap(heading_of_rotations(rot[:, root]))
     if len(sk.end_parents):
         ends = pos[:, sk.end_parents] + np.einsum(
@@ -59,9 +72,12 @@ def _below(parents: np.ndarray, p: int, root: int) -> bool:
     return False
 
 
-def body_frame(motion: Motion | PointMotion) -> tuple[np.ndarray, np.ndarray]:
-    """Body-frame positions (F, P, 3) and the root's world ground track (F, 2)."""
-    pos, psi, root = _positions_and_heading(motion)
+def body_frame(
+    motion: Motion | PointMotion, root: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame positions (F, P, 3) and the root's world ground track (F, 2); ``root`` is the
+    root joint (default :func:`root_joint`)."""
+    pos, psi, root = _positions_and_heading(motion, root)
     ground = pos[:, root][:, [0, 2]]
     rel = pos.copy()
     rel[..., 0] -= ground[:, None, 0]
@@ -70,21 +86,21 @@ def body_frame(motion: Motion | PointMotion) -> tuple[np.ndarray, np.ndarray]:
     return np.einsum("fij,fpj->fpi", unyaw, rel), ground
 
 
-def walking_speed(motion: Motion | PointMotion) -> np.ndarray:
+def walking_speed(motion: Motion | PointMotion, root: int | None = None) -> np.ndarray:
     """Root ground speed per frame step (F - 1,), units per second."""
-    _, ground = body_frame(motion)
+    _, ground = body_frame(motion, root)
     return np.linalg.norm(np.diff(ground, axis=0), axis=1) * motion.fps
 
 
-def joint_speed(motion: Motion | PointMotion) -> np.ndarray:
+def joint_speed(motion: Motion | PointMotion, root: int | None = None) -> np.ndarray:
     """Mean body-frame joint speed per frame step (F - 1,), units per second."""
-    body, _ = body_frame(motion)
+    body, _ = body_frame(motion, root)
     return np.linalg.norm(np.diff(body, axis=0), axis=2).mean(axis=1) * motion.fps
 
 
-def frame_change(motion: Motion | PointMotion) -> np.ndarray:
+def frame_change(motion: Motion | PointMotion, root: int | None = None) -> np.ndarray:
     """Largest body-frame joint displacement per frame step (F - 1,), units per frame."""
-    body, _ = body_frame(motion)
+    body, _ = body_frame(motion, root)
     return np.linalg.norm(np.diff(body, axis=0), axis=2).max(axis=1)
 
 
@@ -93,16 +109,16 @@ def windows(n: int, size: int) -> list[slice]:
     return [slice(s, s + size) for s in range(0, n - size + 1, size)]
 
 
-def per_second_variance(motion: Motion | PointMotion) -> np.ndarray:
+def per_second_variance(motion: Motion | PointMotion, root: int | None = None) -> np.ndarray:
     """Pose variance (summed over joints and axes) in each 1-s window (n_windows,)."""
-    body, _ = body_frame(motion)
+    body, _ = body_frame(motion, root)
     size = max(2, round(motion.fps))
     return np.array([body[w].var(axis=0).sum() for w in windows(len(body), size)])
 
 
-def per_second_speed(motion: Motion | PointMotion) -> np.ndarray:
+def per_second_speed(motion: Motion | PointMotion, root: int | None = None) -> np.ndarray:
     """Mean walking speed in each 1-s window (n_windows,)."""
-    s = walking_speed(motion)
+    s = walking_speed(motion, root)
     size = max(2, round(motion.fps))
     return np.array([s[w].mean() for w in windows(len(s), size)])
 
@@ -117,6 +133,7 @@ class Reference:
     joint_speed: float  # mean joint speed
     variance: float  # mean per-second pose variance
     max_change: float  # largest per-frame joint displacement anywhere
+    root: int = 0  # the moving root joint of the training motions
 
     def box(self, factor: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
         """The box ``factor`` times the training range, about its centre."""
@@ -127,12 +144,13 @@ class Reference:
 
 def reference(motions: Sequence[Motion | PointMotion]) -> Reference:
     """Training statistics of ``motions`` (all with the same skeleton or points)."""
-    bodies = [body_frame(m)[0] for m in motions]
+    root = max(root_joint(m) for m in motions)
+    bodies = [body_frame(m, root)[0] for m in motions]
     allb = np.concatenate(bodies)
-    speeds = np.concatenate([walking_speed(m) for m in motions])
-    jspeeds = np.concatenate([joint_speed(m) for m in motions])
-    var = np.concatenate([per_second_variance(m) for m in motions])
-    change = max(float(frame_change(m).max()) for m in motions if m.n_frames > 1)
+    speeds = np.concatenate([walking_speed(m, root) for m in motions])
+    jspeeds = np.concatenate([joint_speed(m, root) for m in motions])
+    var = np.concatenate([per_second_variance(m, root) for m in motions])
+    change = max(float(frame_change(m, root).max()) for m in motions if m.n_frames > 1)
     return Reference(
         lo=allb.min(axis=0),
         hi=allb.max(axis=0),
@@ -140,6 +158,7 @@ def reference(motions: Sequence[Motion | PointMotion]) -> Reference:
         joint_speed=float(jspeeds.mean()),
         variance=float(var.mean()),
         max_change=change,
+        root=root,
     )
 
 
@@ -172,12 +191,12 @@ def stability(
     finite = bool(np.all(np.isfinite(data)))
     if not finite:
         return Stability(False, np.inf, False, 0.0, False, 0.0, False)
-    body, _ = body_frame(motion)
+    body, _ = body_frame(motion, ref.root)
     lo, hi = ref.box(factor)
     centre, half = (hi + lo) / 2, (hi - lo) / 2
     excess = float(np.max(np.abs(body - centre) / half)) if len(body) else 0.0
-    speeds = per_second_speed(motion) / max(ref.speed, 1e-12)
-    var = per_second_variance(motion) / max(ref.variance, 1e-12)
+    speeds = per_second_speed(motion, ref.root) / max(ref.speed, 1e-12)
+    var = per_second_variance(motion, ref.root) / max(ref.variance, 1e-12)
     min_speed = float(speeds.min()) if len(speeds) else 0.0
     min_var = float(var.min()) if len(var) else 0.0
     return Stability(
