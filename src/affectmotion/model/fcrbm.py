@@ -352,20 +352,27 @@ class FCRBM(GibbsModel):
                 recon = xp.item(xp.sum(d1 * d1)) / float(d1.shape[0] * d1.shape[1])
         hk = h
 
-        hF0, hFk = h0 @ Wh, hk @ Wh
+        # Products that share a factor are stacked into one matrix product (along the batch
+        # or the factor axis): BLAS runs one product of twice the size faster than two.
+        B, nF = v.shape[0], yF.shape[1]
+        hh = xp.concat([h0, hk], 0)  # (2B, H)
+        hF = hh @ Wh  # [h0 Wh; hk Wh]
+        hF0, hFk = hF[:B], hF[B:]
+        yF_pm = xp.concat([yF, -yF], 0)  # positive phase +, negative phase -
         dv = v - vk  # (v - a_hat) - (vk - a_hat)
         dh = h0 - hk
         dvAv = dv @ P["Av"]
         dhBh = dh @ P["Bh"]
         gyF = vF0 * hF0 - vFk * hFk + dvAv * c.pA + dhBh * c.pB
+        ApBp = p.T @ xp.concat([dvAv * yF, dhBh * yF], 1)  # (N*D, 2F): [Ap | Bp]
         stats = {
-            "Wv": v.T @ (hF0 * yF) - vk.T @ (hFk * yF),
-            "Wh": h0.T @ (vF0 * yF) - hk.T @ (vFk * yF),
+            "Wv": xp.concat([v, vk], 0).T @ (hF * yF_pm),
+            "Wh": hh.T @ (xp.concat([vF0, vFk], 0) * yF_pm),
             "Wy": c.y.T @ gyF,
             "Av": dv.T @ (c.pA * yF),
-            "Ap": p.T @ (dvAv * yF),
+            "Ap": ApBp[:, :nF],
             "Bh": dh.T @ (c.pB * yF),
-            "Bp": p.T @ (dhBh * yF),
+            "Bp": ApBp[:, nF:],
             "a": xp.sum(dv, 0),
             "b": xp.sum(dh, 0),
         }

@@ -455,14 +455,17 @@ class Trainer:
 
     # -- the loop -------------------------------------------------------------------------------
     def _update(self, stats: Mapping[str, Any], n: int, momentum: float) -> None:
+        """``velocity = momentum * velocity + lr * (stats / n - wd * W); W += velocity``,
+        in place, without temporaries."""
         wd = self.config.weight_decay
+        xp = self.xp
         for name, W in self.model.params.items():
             lr = self.learning_rate(name)
             vel = self.velocity[name]
             vel *= momentum
-            vel += (lr / n) * stats[name]
+            xp.axpy(lr / n, stats[name], vel)
             if wd and name not in self.model.BIASES:
-                vel -= (lr * wd) * W
+                xp.axpy(-lr * wd, W, vel)
             W += vel
 
     def _diverged(self, reason: str) -> TrainingDivergedError:
@@ -525,7 +528,9 @@ class Trainer:
                     v, p, z = data.batch(idx)
                     if cfg.past_noise_std:
                         noise = self.rng.standard_normal(p.shape, dtype=np.float32)
-                        p += np.float32(cfg.past_noise_std) * noise
+                        if cfg.past_noise_std != 1.0:
+                            noise *= np.float32(cfg.past_noise_std)
+                        p += noise
                     with np.errstate(over="ignore", invalid="ignore"):  # the guard checks
                         res = self.model.cd_statistics(
                             xp.asarray(v), xp.asarray(p), xp.asarray(z), self.rng, cfg.cd_steps
