@@ -142,6 +142,7 @@ def test_page_draws_streams_and_arousal_speeds_up_the_joints(server_url, browser
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.goto(server_url)
     wait_for(page, "() => window.__frames && window.__frames.length > 40", timeout=30)
     assert page.locator("#conn").get_attribute("data-state") == "open"
@@ -163,6 +164,14 @@ def test_page_draws_streams_and_arousal_speeds_up_the_joints(server_url, browser
     assert 0.75 * 2 * FPS <= len(recent) <= 1.25 * 2 * FPS
     shown = int(page.locator("#fps").inner_text().split()[0])
     assert 0.7 * FPS <= shown <= 1.3 * FPS
+
+    # a second browser tab gets its own session and its own stream
+    other = browser.new_page(viewport={"width": 1000, "height": 700})
+    other.goto(server_url)
+    wait_for(other, "() => window.__frames && window.__frames.length > 10", timeout=30)
+    ids = [p.locator("#session").inner_text() for p in (page, other)]
+    assert ids[0] != ids[1] and all(i.startswith("s") for i in ids)
+    other.close()
 
     # steer: low arousal, then high arousal; joints must move faster
     click_pad(page, 0.0, -1.0)
