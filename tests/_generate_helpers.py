@@ -147,3 +147,19 @@ def trained_checkpoint_path(data_root: Path, cache_dir: Path) -> Path:
 
 def trained_checkpoint(data_root: Path, cache_dir: Path) -> Checkpoint:
     return load_checkpoint(trained_checkpoint_path(data_root, cache_dir))
+
+
+def random_positions_checkpoint(data_root: Path, n_clips: int = 3) -> Checkpoint:
+    """A random-weight checkpoint over MoDa's point clouds (a position model)."""
+    from affectmotion.corpus import load_corpus
+
+    clips = load_corpus("moda-positions", data_root)[:n_clips]
+    coding = ContextCoding()
+    prep = prepare_data(clips, coding, 6, holdout=["none"])
+    cfg = FCRBMConfig(n_visible=prep.train.n_visible, n_context=2, n_hidden=16, n_factors=8)
+    return Checkpoint(
+        model=FCRBM.init(cfg, np.random.default_rng(0)),
+        representation=prep.representation,
+        seeds=prep.train.seed_windows(2),
+        context=coding,
+    )

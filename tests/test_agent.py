@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from _generate_helpers import random_checkpoint
+from _generate_helpers import random_checkpoint, random_positions_checkpoint
 from affectmotion.errors import ConfigError
 from affectmotion.generate.agent import Agent, Crowd
 from affectmotion.generate.export import generation_motions
@@ -132,6 +132,19 @@ def test_agents_can_join_and_leave_a_crowd(ckpt) -> None:
     poses = crowd.step(0, 0)
     assert poses.rows.shape == (2, ckpt.representation.n_dims_)
     assert np.all(np.isfinite(poses.positions)) and first[0].shape[0] == 2
+
+
+def test_position_models_give_point_poses(data_root: Path) -> None:
+    ck = random_positions_checkpoint(data_root)
+    sched = transition([0, 0], [1, -1], hold=3, frames=6)
+    gen = generate(ck, sched, 12, rng=4, n_gibbs=GIBBS)
+    agent = Agent(ck, rng=4, n_gibbs=GIBBS)
+    poses = [agent.step(*v) for v in sched.values(12)]
+    assert np.array_equal(np.stack([p.row for p in poses]), gen.rows[0])
+    want = generation_motions(ck, gen)[0].positions
+    np.testing.assert_allclose(np.stack([p.positions for p in poses]), want, atol=1e-6)
+    assert poses[0].rotations is None and poses[0].channels is None
+    np.testing.assert_allclose(poses[-1].root_position, want[-1, 0], atol=1e-6)
 
 
 def test_bad_calls_are_refused(ckpt) -> None:

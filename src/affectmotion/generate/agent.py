@@ -33,7 +33,6 @@ from affectmotion.generate.sampler import (
     seed_rows_from_motion,
     stream_rngs,
 )
-from affectmotion.representation.expmap import expmap_to_matrices
 from affectmotion.representation.root import RootStart, yaw_matrices
 
 
@@ -109,8 +108,15 @@ class _RootState:
 
 class PoseDecoder:
     """The representation's inverse for one frame of many agents at a time, integrating each
-    agent's root incrementally (the same numbers as ``Representation.inverse_transform`` of the
-    whole sequence)."""
+    agent's root incrementally: the same numbers as ``Representation.inverse_transform`` of
+    each agent's whole sequence.
+
+    Every agent's frame goes through the representation's own inverse placed at the origin
+    facing +Z (its root deltas zeroed); the agent's integrated heading and ground position are
+    then applied to the figure below the root, and each Euler triple is replaced by its
+    equivalent nearest the agent's previous frame."""
+
+    ROOT_FEATURES = ("root.heading_delta", "root.velocity.side", "root.velocity.forward")
 
     def __init__(self, representation: Any) -> None:
         rep = representation
@@ -118,50 +124,40 @@ class PoseDecoder:
             raise ConfigError("the checkpoint has no fitted representation: cannot make poses")
         self.rep = rep
         self.kind = rep.kind_
-        self.keep = np.flatnonzero(rep.keep_)
-        self.constants = np.asarray(rep.constants_, np.float64)
+        names = list(rep.all_names_)
+        kept = list(rep.dim_names_)
         self.mean = np.asarray(rep.mean_, np.float64)
         self.std = np.asarray(rep.std_, np.float64)
+        # where the root deltas are: a kept dimension (index into rows) or a constant
+        self.delta_dims: list[int | None] = []
+        self.delta_consts: list[float] = []
+        for n in self.ROOT_FEATURES:
+            if n not in names:
+                raise ConfigError(f"the representation has no {n!r} feature: cannot make poses")
+            self.delta_dims.append(kept.index(n) if n in kept else None)
+            self.delta_consts.append(float(np.asarray(rep.constants_)[names.index(n)]))
         if self.kind == "positions":
-            self.n_points = len(rep.point_names_)
             self.names = list(rep.point_names_)
             return
         sk = rep.skeleton_
         self.sk = sk
         self.names = list(sk.names)
         self.mover = int(rep.mover_)
-        self.rot_joints = [int(j) for j in rep.rot_joints_]
-        self.raw_cols = [int(c) for c in rep.raw_cols_]
-        self.n_rot = 3 * len(self.rot_joints)
-        # the constant frame: raw channels from the fitted constants (kept ones at their mean)
-        raw0 = self.constants.copy()
-        raw0[self.keep] = self.mean
-        values0 = np.zeros((1, sk.n_channels))
-        values0[:, self.raw_cols] = raw0[7 + self.n_rot :]
-        self.values0 = values0[0]
-        self.anc_rot, self.anc_pos = np.eye(3), np.zeros(3)
-        if rep.ancestors_:
-            rw, pw = sk.world_transforms(values0)
-            parent = int(sk.parents[self.mover])
-            self.anc_rot, self.anc_pos = rw[0, parent], pw[0, parent]
-        self.base_rot = sk.local_rotations(values0)[0]  # (J, 3, 3)
+        self.mover_rot_cols = sk.rotation_columns(self.mover)
         self.mover_pos_cols = sk.position_columns(self.mover)
-        # joints whose rotation the rows drive, grouped by Euler order
-        driven = [self.mover, *self.rot_joints]
-        self.groups: dict[str, list[int]] = {}
-        for j in driven:
-            self.groups.setdefault(sk.rotation_order(j), []).append(j)
-        self.group_cols = {
-            order: np.array([sk.rotation_columns(j) for j in js])
-            for order, js in self.groups.items()
+        self.below = np.array(
+            [_below(sk.point_parents(True), k, self.mover) for k in range(self._n_points())]
+        )
+        self.orders: dict[str, list[int]] = {}
+        for j in range(sk.n_joints):
+            if sk.rotation_order(j):
+                self.orders.setdefault(sk.rotation_order(j), []).append(j)
+        self.order_cols = {
+            o: np.array([sk.rotation_columns(j) for j in js]) for o, js in self.orders.items()
         }
-        self.pos_joints = [j for j in range(sk.n_joints) if sk.position_columns(j)]
 
-    def raw(self, rows: np.ndarray) -> np.ndarray:
-        rows = np.asarray(rows, np.float64)
-        raw = np.tile(self.constants, (len(rows), 1))
-        raw[:, self.keep] = rows * self.std + self.mean
-        return raw
+    def _n_points(self) -> int:
+        return self.sk.n_joints + len(self.sk.end_parents)
 
     def start_state(self, starts: Sequence[RootStart]) -> _RootState:
         return _RootState(
@@ -171,58 +167,66 @@ class PoseDecoder:
             channels=None,
         )
 
+    def _deltas(self, rows: np.ndarray) -> np.ndarray:
+        out = np.empty((len(rows), 3))
+        for i, (k, c) in enumerate(zip(self.delta_dims, self.delta_consts, strict=True)):
+            out[:, i] = c if k is None else rows[:, k] * self.std[k] + self.mean[k]
+        return out
+
     def decode(
         self, rows: np.ndarray, state: _RootState, integrate: np.ndarray | None = None
     ) -> tuple[dict[str, np.ndarray | None], _RootState]:
         """Pose arrays of one new frame per agent and the updated state. ``integrate`` (B,)
         bool: False places the frame at the state's position (an anchor), True (default)
         moves it by its root deltas first."""
-        raw = self.raw(rows)
-        B = len(raw)
+        rows = np.asarray(rows, np.float64)
+        B = len(rows)
         move = np.ones(B, bool) if integrate is None else np.asarray(integrate, bool)
-        dpsi = np.where(move, raw[:, 0], 0.0)
-        psi = state.psi + dpsi
+        d = self._deltas(rows)
+        # the same integration as representation.root.integrate_ground, one frame at a time
+        psi = state.psi + np.where(move, d[:, 0], 0.0)
         c, s = np.cos(psi), np.sin(psi)
-        dx = np.where(move, c * raw[:, 1] + s * raw[:, 2], 0.0)
-        dz = np.where(move, -s * raw[:, 1] + c * raw[:, 2], 0.0)
-        gx, gz = state.x + dx, state.z + dz
-        height = raw[:, 3]
-        root = np.stack([gx, height, gz], axis=1)
+        gx = state.x + np.where(move, c * d[:, 1] + s * d[:, 2], 0.0)
+        gz = state.z + np.where(move, -s * d[:, 1] + c * d[:, 2], 0.0)
+        # every agent's frame at the origin facing +Z
+        local = rows.copy()
+        for k in self.delta_dims:
+            if k is not None:
+                local[:, k] = -self.mean[k] / self.std[k]
+        base = self.rep.inverse_transform(local)
         yaw = yaw_matrices(psi)
+        shift = np.stack([gx, np.zeros(B), gz], axis=1)
         if self.kind == "positions":
-            rel = raw[:, 4:].reshape(B, -1, 3)
-            pos = np.concatenate([root[:, None], root[:, None] + rel @ np.swapaxes(yaw, 1, 2)], 1)
-            out = {"root_position": root, "heading": psi, "root_rotation": yaw, "positions": pos}
+            pos = base.positions @ np.swapaxes(yaw, 1, 2) + shift[:, None]
+            out = {
+                "root_position": pos[:, 0].copy(),
+                "heading": psi,
+                "root_rotation": yaw,
+                "positions": pos,
+            }
             return out, _RootState(psi, gx, gz, None)
         sk = self.sk
-        r_world = yaw @ expmap_to_matrices(raw[:, 4:7])
-        r_mover = self.anc_rot.T @ r_world
-        x_local = (root - self.anc_pos) @ self.anc_rot
-        rot = np.broadcast_to(self.base_rot, (B, sk.n_joints, 3, 3)).copy()
-        rot[:, self.mover] = r_mover
-        if self.rot_joints:
-            local = expmap_to_matrices(raw[:, 7 : 7 + self.n_rot].reshape(B, -1, 3))
-            rot[:, self.rot_joints] = local
-        values = np.broadcast_to(self.values0, (B, sk.n_channels)).copy()
-        values[:, self.raw_cols] = raw[:, 7 + self.n_rot :]
-        values[:, self.mover_pos_cols] = x_local
+        values = base.values.copy()
+        rw, pw = sk.world_transforms(base.values)
+        parent = int(sk.parents[self.mover])
+        anc_rot = rw[:, parent] if parent >= 0 else np.broadcast_to(np.eye(3), (B, 3, 3))
+        anc_pos = pw[:, parent] if parent >= 0 else np.zeros((B, 3))
+        # the mover: world rotation yaw @ R, world position shifted, back into its parent's frame
+        r_world = yaw @ rw[:, self.mover]
+        x_world = np.einsum("bij,bj->bi", yaw, pw[:, self.mover]) + shift
+        r_local = np.swapaxes(anc_rot, 1, 2) @ r_world
+        values[:, self.mover_pos_cols] = np.einsum(
+            "bji,bj->bi", anc_rot, x_world - anc_pos
+        )  # anc_rot^T (x - p)
+        order = sk.rotation_order(self.mover)
+        values[:, self.mover_rot_cols] = Rotation.from_matrix(r_local).as_euler(order, degrees=True)
+        # each triple the equivalent nearest the previous frame's (as_euler's own on the first)
         prev = state.channels
-        for order, js in self.groups.items():
-            cols = self.group_cols[order]  # (k, 3)
-            ref = None if prev is None else prev[:, cols]
-            values[:, cols] = _continuous_euler_step(rot[:, js], order, ref)
-        # forward kinematics from the matrices (no Euler round trip)
-        trans = np.broadcast_to(sk.offsets, (B, sk.n_joints, 3)).copy()
-        for j in self.pos_joints:
-            trans[:, j] = values[:, sk.position_columns(j)]
-        rw = np.empty_like(rot)
-        pw = np.empty((B, sk.n_joints, 3))
-        for j, p in enumerate(sk.parents):
-            if p < 0:
-                rw[:, j], pw[:, j] = rot[:, j], trans[:, j]
-            else:
-                rw[:, j] = rw[:, p] @ rot[:, j]
-                pw[:, j] = pw[:, p] + np.einsum("bij,bj->bi", rw[:, p], trans[:, j])
+        for order, cols in self.order_cols.items():
+            e = values[:, cols]  # (B, k, 3)
+            values[:, cols] = _nearest_euler(e, order, None if prev is None else prev[:, cols])
+        rot = sk.local_rotations(values)
+        rw, pw = sk.world_transforms(values)
         if len(sk.end_parents):
             ends = pw[:, sk.end_parents] + np.einsum(
                 "beij,ej->bei", rw[:, sk.end_parents], sk.end_offsets
@@ -239,6 +243,23 @@ class PoseDecoder:
             "quaternions": quats,
         }
         return out, _RootState(psi, gx, gz, values)
+
+
+def _below(parents: np.ndarray, p: int, root: int) -> bool:
+    while p >= 0:
+        if p == root:
+            return True
+        p = int(parents[p])
+    return False
+
+
+def _nearest_euler(e: np.ndarray, order: str, prev: np.ndarray | None) -> np.ndarray:
+    """Each Euler triple of ``e`` (B, k, 3) replaced by the equivalent nearest ``prev`` (as
+    scipy's principal angles without one): the rule of
+    :func:`affectmotion.mocap.rotations.continuous_euler`."""
+    B, k = e.shape[:2]
+    mats = Rotation.from_euler(order, e.reshape(-1, 3), degrees=True).as_matrix()
+    return _continuous_euler_step(mats.reshape(B, k, 3, 3), order, prev)
 
 
 def _continuous_euler_step(mats: np.ndarray, order: str, prev: np.ndarray | None) -> np.ndarray:
