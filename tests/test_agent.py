@@ -132,6 +132,10 @@ def test_agents_can_join_and_leave_a_crowd(ckpt) -> None:
     poses = crowd.step(0, 0)
     assert poses.rows.shape == (2, ckpt.representation.n_dims_)
     assert np.all(np.isfinite(poses.positions)) and first[0].shape[0] == 2
+    crowd.remove(1)
+    crowd.remove(0)
+    empty = crowd.step(0, 0)  # a server with no client left still ticks
+    assert len(empty) == 0 and empty.positions.shape == (0, 27, 3)
 
 
 def test_position_models_give_point_poses(data_root: Path) -> None:

@@ -434,6 +434,9 @@ class Crowd:
         """Advance every agent one frame in the public states ``values`` (B, L) or (L,);
         returns the new model rows (B, D) without making poses."""
         v = self._values(values)
+        self._last_values = v
+        if len(self) == 0:
+            return np.zeros((0, self.D), np.float32)
         if not self.seeded.all():
             self._seed(v)
         rows = self.sampler.step(self.past, self.coding.encode(v), self.rngs)
@@ -444,16 +447,39 @@ class Crowd:
         if self.record:
             for i in range(len(self)):
                 self._rows[i].append(rows[i].copy())
-        self._last_values = v
         return rows
 
     def step_context(self, values: Any) -> Poses:
         """Advance every agent one frame in the public states ``values`` (B, L) or (L,)."""
-        rows = self.step_rows(values)
         if self.decoder is None:
             raise ConfigError("this crowd was made with poses=False: use step_rows")
+        rows = self.step_rows(values)
+        if len(self) == 0:
+            return self._empty_poses()
         out, self._state = self.decoder.decode(rows, self._state)
         return Poses(frame=self.frames - 1, context=self._last_values, rows=rows, **out)
+
+    def _empty_poses(self) -> Poses:
+        P = (
+            len(self.decoder.names)
+            if self.decoder.kind == "positions"
+            else (self.decoder._n_points())
+        )
+        bvh = self.decoder.kind != "positions"
+        J = len(self.decoder.names)
+        C = self.decoder.sk.n_channels if bvh else 0
+        return Poses(
+            frame=np.zeros(0, np.int64),
+            context=np.zeros((0, self.L), np.float32),
+            rows=np.zeros((0, self.D), np.float32),
+            root_position=np.zeros((0, 3)),
+            heading=np.zeros(0),
+            root_rotation=np.zeros((0, 3, 3)),
+            positions=np.zeros((0, P, 3)),
+            channels=np.zeros((0, C)) if bvh else None,
+            rotations=np.zeros((0, J, 3, 3)) if bvh else None,
+            quaternions=np.zeros((0, J, 4)) if bvh else None,
+        )
 
     def step(self, valence: Any, arousal: Any, *extra: Any) -> Poses:
         """Advance every agent one frame; each argument is one number for all agents or one
