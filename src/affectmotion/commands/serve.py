@@ -94,5 +94,11 @@ def run(args: argparse.Namespace) -> int:
         f"up to {args.max_clients} browsers",
         flush=True,
     )
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(
+            f"note: listening on {args.host}, beyond this machine: anyone who can reach it can "
+            "steer agents and upload files",
+            flush=True,
+        )
     run_server(hub, host=args.host, port=args.port)
     return 0

@@ -158,6 +158,11 @@ class Hub:
         self.affect_rate = float(affect_rate)
         self.name = name
         self.n_context = checkpoint.context.n_dims
+        names = list(checkpoint.context.names)
+        if "valence" in names and "arousal" in names:
+            self._affect_cols = [names.index("valence"), names.index("arousal")]
+        else:
+            self._affect_cols = list(range(min(2, self.n_context)))
         self._seeds = np.random.SeedSequence(seed)
         self._ids = itertools.count(1)
         self.crowd = Crowd(checkpoint, 0, n_gibbs=self.n_gibbs)
@@ -276,9 +281,11 @@ class Hub:
         return poses.positions, poses.root_position, poses.heading, ms
 
     def _values(self) -> np.ndarray:
+        """The crowd's public context (B, L): valence and arousal where the checkpoint's
+        context names them (else its first dimensions), 0 in any other dimension."""
         values = np.zeros((len(self.members), self.n_context), np.float32)
         for i, s in enumerate(self.members):
-            values[i, :2] = s.current
+            values[i, self._affect_cols] = s.current[: len(self._affect_cols)]
         return values
 
     async def tick(self) -> None:
@@ -297,7 +304,7 @@ class Hub:
         for i, s in enumerate(members):
             p = pos[i]
             if self._stray(s, p, root[i]):  # the model left its range: start this agent over
-                v, a = values[i, 0], values[i, 1]
+                v, a = s.current
                 s.request_reset(
                     f"the model left its range at valence {v:.2f}, arousal {a:.2f}; agent reset"
                 )
@@ -305,9 +312,8 @@ class Hub:
             s.start = RootStart(float(heading[i]), float(root[i, 0]), float(root[i, 2]))
             if s.gone or s.paused:
                 continue
-            s.outbox.put_frame(
-                protocol.encode_frame(s.frame, float(values[i, 0]), float(values[i, 1]), ms, p)
-            )
+            v, a = (float(x) for x in s.current)
+            s.outbox.put_frame(protocol.encode_frame(s.frame, v, a, ms, p))
             s.frame += 1
             s.frames_sent += 1
             self.frames_out += 1
