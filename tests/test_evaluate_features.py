@@ -138,3 +138,15 @@ def test_short_clip_gives_no_rows(walks):
     wf = window_features(body)
     assert wf.values.shape == (0, len(FEATURE_NAMES))
     assert roles_for(walks["normal"]).kind == body.roles.kind
+
+
+def test_savitzky_golay_matches_scipy():
+    from scipy.signal import savgol_filter
+
+    from affectmotion.evaluate.features import _savgol
+
+    x = np.random.default_rng(0).normal(size=(50, 4, 3)).cumsum(axis=0)
+    for deriv in (1, 2, 3):
+        ours = _savgol(x, 7, 3, deriv, 1 / 30)
+        ref = savgol_filter(x, 7, 3, deriv=deriv, delta=1 / 30, axis=0, mode="interp")
+        np.testing.assert_allclose(ours, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())

@@ -20,9 +20,10 @@ of the head's and hands' paths (1 = straight line).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
-from scipy.signal import savgol_filter
+from numpy.lib.stride_tricks import sliding_window_view
 
 from affectmotion.errors import ConfigError
 from affectmotion.evaluate.roles import ROLES, RoleMap, roles_for
@@ -109,6 +110,7 @@ class Body:
     name: str = ""
     units: str = "m"
     size: float = field(default=0.0)
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.positions = np.asarray(self.positions, dtype=np.float64)
@@ -125,6 +127,21 @@ class Body:
         """``(F, 3)`` positions of one role."""
         return self.positions[:, self.roles[role]]
 
+    def kinematics(self) -> tuple[list[int], dict[str, int], np.ndarray, np.ndarray, np.ndarray]:
+        """The distinct role points (point indices), the column of each role among them, and
+        their velocity, acceleration and jerk ``(F, U, 3)`` (computed once, then cached)."""
+        if "kin" not in self._cache:
+            unique: list[int] = []
+            slot: dict[str, int] = {}
+            for r in ROLES:
+                i = self.roles[r]
+                if i not in unique:
+                    unique.append(i)
+                slot[r] = unique.index(i)
+            vel, acc, jerk = _derivatives(self.positions[:, unique], self.fps)
+            self._cache["kin"] = (unique, slot, vel, acc, jerk)
+        return self._cache["kin"]
+
     def slice(self, start: int, stop: int) -> Body:
         return Body(
             self.positions[start:stop], self.fps, self.roles, self.name, self.units, self.size
@@ -132,12 +149,14 @@ class Body:
 
 
 def _segment(positions: np.ndarray, roles: RoleMap, a: str, b: str) -> float:
-    d = positions[:, roles[a]] - positions[:, roles[b]]
-    return float(np.median(np.linalg.norm(d, axis=-1))) if len(d) else 0.0
+    d = np.linalg.norm(positions[:, roles[a]] - positions[:, roles[b]], axis=-1)
+    d = d[np.isfinite(d)]
+    return float(np.median(d)) if len(d) else float("nan")
 
 
 def body_size(positions: np.ndarray, roles: RoleMap) -> float:
-    """Leg + trunk + neck/head chain length (median bone lengths), in the positions' units."""
+    """Leg + trunk + neck/head chain length (median bone lengths over the frames where they are
+    finite), in the positions' units; NaN if no frame is finite."""
     leg = np.mean(
         [
             _segment(positions, roles, f"hip_{s}", f"knee_{s}")
@@ -211,15 +230,47 @@ def to_body(
 
 
 # -- per-frame signals ---------------------------------------------------------------------------
+@lru_cache(maxsize=32)
+def _savgol_weights(win: int, order: int, deriv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Savitzky-Golay weights (per unit sample spacing) for the ``deriv``-th derivative: the
+    centre weights ``(win,)`` and, for the first and last ``win // 2`` samples, the weights
+    ``(win // 2, win)`` of the polynomial fitted to the first / last window (scipy's "interp")."""
+    half = win // 2
+    t = np.arange(win, dtype=np.float64) - half
+    pinv = np.linalg.pinv(np.vander(t, order + 1, increasing=True))  # coefficients = pinv @ y
+    k = np.arange(order + 1)
+    fall = np.array(
+        [np.prod(np.arange(kk - deriv + 1, kk + 1)) if kk >= deriv else 0.0 for kk in k]
+    )
+
+    def at(s: np.ndarray) -> np.ndarray:  # d^deriv/ds^deriv of the basis s^k, at positions s
+        powers = np.clip(k - deriv, 0, None)
+        return np.where(k >= deriv, fall * np.power.outer(s, powers), 0.0) @ pinv
+
+    return at(np.zeros(1))[0], at(t[:half]), at(t[half + 1 :])
+
+
+def _savgol(x: np.ndarray, win: int, order: int, deriv: int, dt: float) -> np.ndarray:
+    """Savitzky-Golay derivative along axis 0 (same numbers as scipy's ``savgol_filter`` with
+    ``mode="interp"``), vectorised over the other axes."""
+    centre, first, last = _savgol_weights(win, order, deriv)
+    scale = 1.0 / dt**deriv
+    flat = x.reshape(x.shape[0], -1)
+    out = np.empty_like(flat, dtype=np.float64)
+    half = win // 2
+    out[half : len(flat) - half] = sliding_window_view(flat, win, axis=0) @ centre
+    out[:half] = first @ flat[:win]
+    out[len(flat) - half :] = last @ flat[-win:]
+    return (out * scale).reshape(x.shape)
+
+
 def _derivatives(x: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Velocity, acceleration and jerk along axis 0 (Savitzky-Golay, ~0.23 s cubic window)."""
     n = x.shape[0]
     win = max(5, round(0.23 * fps) | 1)
     dt = 1.0 / fps
     if n >= win:
-        return tuple(
-            savgol_filter(x, win, 3, deriv=k, delta=dt, axis=0, mode="interp") for k in (1, 2, 3)
-        )
+        return tuple(_savgol(x, win, 3, k, dt) for k in (1, 2, 3))
     out, cur = [], x
     for _ in range(3):
         cur = np.gradient(cur, dt, axis=0) if n >= 2 else np.zeros_like(cur)
@@ -298,15 +349,8 @@ class FrameSignals:
 
 
 def frame_signals(body: Body) -> FrameSignals:
-    unique: list[int] = []
-    slot: dict[str, int] = {}
-    for r in ROLES:
-        i = body.roles[r]
-        if i not in unique:
-            unique.append(i)
-        slot[r] = unique.index(i)
+    unique, slot, vel, acc, jerk = body.kinematics()
     pos = body.positions[:, unique]
-    vel, acc, jerk = _derivatives(pos, body.fps)
     rel_speed = np.linalg.norm(vel - vel[:, slot["pelvis"]][:, None], axis=-1)
     weights = np.zeros(len(unique))
     for r, w in MASS_WEIGHTS.items():

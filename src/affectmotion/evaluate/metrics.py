@@ -25,7 +25,7 @@ import numpy as np
 from scipy import stats
 
 from affectmotion.errors import ConfigError
-from affectmotion.evaluate.features import Body, _derivatives
+from affectmotion.evaluate.features import Body
 
 
 # -- affect ------------------------------------------------------------------------------------
@@ -271,7 +271,8 @@ def foot_skating(
         p = body.role(f"{points}_{side}")
         if len(p) < 3:
             raise ConfigError("foot skating needs at least 3 frames")
-        vel = _derivatives(p, body.fps)[0]
+        _, slot, velocities, _, _ = body.kinematics()
+        vel = velocities[:, slot[f"{points}_{side}"]]
         hs = np.hypot(vel[:, 0], vel[:, 2])
         h = p[:, 1] - np.percentile(p[:, 1], 5)
         c = h < contact_height
@@ -295,8 +296,7 @@ def kinematic_magnitudes(body: Body, order: int) -> np.ndarray:
     all frames and points flattened (m/s^order)."""
     if order not in (1, 2, 3):
         raise ConfigError(f"derivative order must be 1, 2 or 3, not {order}")
-    idx = sorted(set(body.roles.indices.values()))
-    d = _derivatives(body.positions[:, idx], body.fps)[order - 1]
+    d = body.kinematics()[1 + order]
     return np.linalg.norm(d, axis=-1).ravel()
 
 

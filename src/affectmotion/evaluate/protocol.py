@@ -123,8 +123,12 @@ def featurise(
     xs, clip_idx, names, groups, zones, ys, bodies, starts = [], [], [], [], [], [], [], []
     invalid, invalid_zones = [], []
     for c in tqdm(clips, desc, disable=not progress, leave=False):
-        body = to_body(c.motion, fps, units, name=c.name)
-        if not np.all(np.isfinite(body.positions)) or np.abs(body.positions).max() > 1e6:
+        try:
+            body = to_body(c.motion, fps, units, name=c.name)
+            broken = not np.all(np.isfinite(body.positions)) or np.abs(body.positions).max() > 1e6
+        except ConfigError:  # no finite frame at all: the size (and unit) is undefined
+            broken = True
+        if broken:
             invalid.append(c.name)
             v, a = c.labels.get("valence"), c.labels.get("arousal")
             ok = v is not None and a is not None
@@ -315,20 +319,24 @@ def _quality(
         "kid": _safe(M.kernel_distance, za, zb) if len(za) >= 2 and len(zb) >= 2 else np.nan,
         "npss": _pairs_npss(coords_a, coords_b, rng, NPSS_PAIRS),
     }
-    for key, order in (("acceleration", 2), ("jerk", 3)):
+    for key in ("acceleration", "jerk"):
         if bodies_a and bodies_b:
-            ha = M.histogram(
-                np.concatenate([M.kinematic_magnitudes(b, order) for b in bodies_a]),
-                ref.edges[key],
-            )
-            hb = M.histogram(
-                np.concatenate([M.kinematic_magnitudes(b, order) for b in bodies_b]),
-                ref.edges[key],
-            )
+            ha = sum(_hist_counts(ref, b, key) for b in bodies_a)
+            hb = sum(_hist_counts(ref, b, key) for b in bodies_b)
             out[f"hellinger_{key}"] = M.hellinger(ha, hb)
         else:
             out[f"hellinger_{key}"] = float("nan")
     return out
+
+
+def _hist_counts(ref: Reference, body: Body, key: str) -> np.ndarray:
+    """Histogram counts of one body's acceleration or jerk magnitudes on the reference's bins
+    (cached on the body)."""
+    tag = ("hist", key, id(ref.edges[key]))
+    if tag not in body._cache:
+        mags = M.kinematic_magnitudes(body, {"acceleration": 2, "jerk": 3}[key])
+        body._cache[tag] = np.histogram(mags, bins=ref.edges[key])[0].astype(np.float64)
+    return body._cache[tag]
 
 
 def _clip_means(table: ClipFeatures, z: np.ndarray) -> np.ndarray:
@@ -562,9 +570,9 @@ def set_plot_data(ref: Reference, tables: Mapping[str, ClipFeatures]) -> dict[st
         (n, t.bodies) for n, t in tables.items()
     ]:
         h = {}
-        for key, order in (("acceleration", 2), ("jerk", 3)):
-            mags = np.concatenate([M.kinematic_magnitudes(b, order) for b in bodies])
-            h[key] = {"edges": ref.edges[key], "p": M.histogram(mags, ref.edges[key])}
+        for key in ("acceleration", "jerk"):
+            counts = sum(_hist_counts(ref, b, key) for b in bodies)
+            h[key] = {"edges": ref.edges[key], "p": counts / max(float(np.sum(counts)), 1.0)}
         hists[name] = h
     for name, t in tables.items():
         feats[name] = {"x": t.x, "zones": t.window_zones}

@@ -1,0 +1,104 @@
+"""``affectmotion evaluate``: --files on real recordings, --model on a freshly trained tiny model
+(repeatable with --seed), and one-line user errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from affectmotion.cli import main
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory, data_root):
+    out = tmp_path_factory.mktemp("model") / "tiny.npz"
+    code = main([
+        "train", "--corpus", "bandai-walk", "--data", str(data_root), "--config", "small",
+        "--epochs", "2", "--hidden", "16", "--factors", "12", "--out", str(out), "--quiet",
+    ])  # fmt: skip
+    assert code == 0 and out.is_file()
+    return out
+
+
+def _report(folder) -> dict:
+    data = json.loads((folder / "report.json").read_text())
+    for key in ("seconds", "command"):
+        data["meta"].pop(key)
+    return data
+
+
+def test_files_mode_on_recordings(tmp_path, data_root, capsys):
+    from affectmotion.evaluate.protocol import featurise, load_files
+    from affectmotion.evaluate.recogniser import AffectRecogniser
+
+    d1 = data_root / "bandai/dataset-1/data"
+    commanded = {"happy": (1, 1), "sad": (-1, -1), "angry": (-1, 1), "tired": (0, -1)}
+    files = [d1 / f"dataset-1_walk_{s}_002.bvh" for s in commanded]
+    moda = data_root / "moda/positions/AV_StraightWalk_Mered_LVLA.csv"
+    labels = tmp_path / "labels.csv"
+    rows = [f"{f.name},{v},{a}" for f, (v, a) in zip(files, commanded.values(), strict=True)]
+    labels.write_text("\n".join(["file,valence,arousal", *rows, f"{moda.stem},-1,-1"]) + "\n")
+    out = tmp_path / "rep"
+    argv = ["evaluate", "--files", *map(str, files), str(moda), "--labels", str(labels)]
+    assert main([*argv, "--data", str(data_root), "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr()
+    assert "wrote" in printed.out and "part of bandai-walk" in printed.err
+    r = _report(out)
+    files_set = r["sets"][1]
+    assert files_set["n_clips"] == 5
+    assert {c["commanded_zone"] for c in files_set["clips"]} == {"HVHA", "LVLA", "LVHA", "NVLA"}
+    assert r["recogniser"]["held_out"]["arousal"]["balanced_accuracy"] > 0.7
+    assert (out / "report.html").stat().st_size > 10_000
+    # the saved recogniser reads back and rates the files as the report says
+    rec = AffectRecogniser.load(out / "recogniser.npz")
+    table = featurise(load_files(files))
+    for c in range(table.n_clips):
+        values, _ = rec.rate_clip(table.x[table.clip == c])
+        clip = next(x for x in files_set["clips"] if x["name"] == table.names[c])
+        assert values.tolist() == pytest.approx(clip["recognised"])
+
+
+def test_model_mode_is_repeatable(tiny_model, tmp_path, data_root):
+    args = ["evaluate", "--model", str(tiny_model), "--data", str(data_root), "--seed", "3",
+            "--clips-per-zone", "2", "--seconds", "3", "--transitions", "1", "--gibbs", "5",
+            "--quiet"]  # fmt: skip
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b")]) == 0
+    a, b = _report(tmp_path / "a"), _report(tmp_path / "b")
+    assert a == b
+    names = [s["name"] for s in a["sets"]]
+    assert names == ["recorded (held-out)", "generated", "repeat-last", "linear-ar"]
+    gen = a["sets"][1]
+    assert sum(e.get("n_clips", 0) + e.get("diverged", 0) for e in gen["per_zone"].values()) == 18
+    assert set(gen["per_zone"]) == set(a["sets"][2]["per_zone"])  # every zone, HVLA included
+    assert "HVLA" in gen["per_zone"]
+    assert len(a["transitions"]) == 4 and all(t["response"] for t in a["transitions"])
+    # the repeat-last baseline glides in a frozen pose: its feet skate
+    assert a["sets"][2]["foot_skating"]["ratio"] > 0.3
+    recognised = {c["name"]: c["recognised"] for c in gen["clips"]}
+    assert len({tuple(v) for v in recognised.values()}) == len(recognised)  # streams differ
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--out", "X"], "either --model"),
+        (["--files", "nope/*.bvh", "--out", "X"], "no file matches"),
+        (["--model", "missing.npz", "--out", "X"], "missing.npz"),
+    ],
+)
+def test_user_errors_are_one_line(argv, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["evaluate", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_bad_labels_file(tmp_path, data_root, capsys):
+    f = data_root / "bandai/dataset-1/data/dataset-1_walk_happy_002.bvh"
+    labels = tmp_path / "labels.csv"
+    labels.write_text("clip,happiness\nx,1\n")
+    assert main(["evaluate", "--files", str(f), "--labels", str(labels), "--out",
+                 str(tmp_path / "o")]) == 2  # fmt: skip
+    assert "labels.csv:1" in capsys.readouterr().err
