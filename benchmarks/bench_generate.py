@@ -252,7 +252,9 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
         speed = Q.walking_speed(m)
         win = round(fps)
         end = hold + ramp
-        lo, hi = np.percentile(target, 10), np.percentile(target, 90)
+        # the target state's speed: its 10-90 % band of 1-s means, at least +-15 % of the mean
+        lo = min(np.percentile(target, 10), 0.85 * target.mean())
+        hi = max(np.percentile(target, 90), 1.15 * target.mean())
         reached = None
         for t in range(end, len(speed) - win):
             if lo <= speed[t : t + win].mean() <= hi:

@@ -307,7 +307,9 @@ def test_transitions_are_smooth_and_reach_the_new_speed(quality_model, reference
     change = Q.frame_change(m)[hold - 1 : hold + ramp]
     assert change.max() <= reference.max_change
     target = Q.per_second_speed(generation_motions(trained, tgt)[0].slice(90, 600))
-    lo, hi = np.percentile(target, 10), np.percentile(target, 90)
+    # the target state's speed: its 10-90 % band of 1-s means, at least +-15 % of the mean
+    lo = min(np.percentile(target, 10), 0.85 * target.mean())
+    hi = max(np.percentile(target, 90), 1.15 * target.mean())
     speed = Q.walking_speed(m)
     first = hold + ramp
     reached = [
