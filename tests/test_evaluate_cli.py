@@ -83,7 +83,7 @@ def test_model_mode_is_repeatable(tiny_model, tmp_path, data_root):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--out", "X"], "either --model"),
+        (["--model", "a.npz", "--files", "b.bvh", "--out", "X"], "either --model"),
         (["--files", "nope/*.bvh", "--out", "X"], "no file matches"),
         (["--model", "missing.npz", "--out", "X"], "missing.npz"),
     ],

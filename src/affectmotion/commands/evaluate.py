@@ -253,11 +253,15 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    if bool(args.model) == bool(args.files):
+    if args.model and args.files:
         raise ConfigError("give either --model M or --files FILE... (not both)")
-    if args.model:
-        return cmd_model(args)
-    return cmd_files(args)
+    if args.files:
+        return cmd_files(args)
+    if not args.model:
+        from affectmotion.pretrained import default_model_path
+
+        args.model = str(default_model_path())  # a clear error when none is installed
+    return cmd_model(args)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -268,7 +272,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "generate clips per zone (and transitions) from the model's seeds and score them; "
         "with --files, score any motion files. Writes report.json and report.html to --out.",
     )
-    p.add_argument("--model", metavar="M", help="checkpoint to evaluate")
+    p.add_argument(
+        "--model", metavar="M", help="checkpoint to evaluate (default: the pretrained model)"
+    )
     p.add_argument("--files", nargs="+", metavar="FILE", help="motion files (.bvh, .csv)")
     p.add_argument("--labels", metavar="CSV", help="file,valence,arousal (or file,zone) per file")
     p.add_argument("--corpus", metavar="NAME", help=f"reference recordings (default: the "

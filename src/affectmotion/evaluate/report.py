@@ -167,7 +167,9 @@ def plot_transitions(transitions: Sequence[Mapping]) -> str | None:
 def plot_features(
     features: Mapping[str, Mapping], names: Sequence[str] = KEY_FEATURES
 ) -> str | None:
-    """Box plots of key window features per zone, one box per set (recorded first)."""
+    """Box plots of key window features per zone, one box per set (recorded first); the value
+    axis is limited to the recordings' range (+- its width) so one runaway set cannot flatten
+    the others."""
     if not features:
         return None
     plt = _plt()
@@ -200,6 +202,12 @@ def plot_features(
                     patch.set_alpha(0.6)
         ax.set_xticks(range(len(zones)), zones, fontsize=7)
         ax.set_title(f"{name}: {FEATURES[name]}", fontsize=8)
+        rec = np.asarray(features[sets[0]]["x"], float)
+        if len(rec):  # keep the recordings readable when a generated set runs wild
+            lo, hi = np.percentile(rec[:, idx[name]], [1, 99])
+            span = max(hi - lo, 1e-9)
+            cur = ax.get_ylim()
+            ax.set_ylim(max(cur[0], lo - span), min(cur[1], hi + span))
     for ax in axes.ravel()[len(names) :]:
         ax.axis("off")
     handles = [plt.Rectangle((0, 0), 1, 1, color=colors[k % len(colors)], alpha=0.6)
@@ -247,6 +255,8 @@ def _fmt(v: object, digits: int = 3) -> str:
     if isinstance(v, float):
         if not math.isfinite(v):
             return "–"
+        if abs(v) >= 1e5:
+            return f"{v:.2e}"
         return f"{v:.{digits}f}"
     return html.escape(str(v))
 
