@@ -269,7 +269,11 @@ def _advanced_rng(mcfg: FCRBMConfig) -> np.random.Generator:
 
 
 def memory(data: TrainingSet, D: int, out: dict) -> None:
-    print("\n== peak memory of one CD-1 epoch (tracemalloc, MiB)")
+    print(
+        "\n== peak memory of one CD-1 epoch (tracemalloc, MiB; the fast trainer holds weights, "
+        "momentum, this batch's statistics and a last-good snapshot of weights and momentum "
+        "for the divergence guard)"
+    )
     few = subset(data, 3000)
     cfg = TrainConfig(epochs=1, eval_every=0, checkpoint_every=0, balance=False)
     recs = []
@@ -293,8 +297,8 @@ def memory(data: TrainingSet, D: int, out: dict) -> None:
             }
         )
         print(
-            f"N={order:2d}: fast {fast:6.1f}  plain {plain:6.1f}  (parameters {params_mb:.1f} "
-            f"each for weights, momentum and a snapshot; one batch's past {window_mb:.2f})"
+            f"N={order:2d}: fast {fast:6.1f}  plain {plain:6.1f}  (one copy of the parameters "
+            f"{params_mb:.2f}; one batch's past window {window_mb:.2f})"
         )
     out["memory"] = recs
 
@@ -307,8 +311,21 @@ def scaling(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
     for frames in (10_000, 20_000, 40_000):
         d = subset(data, frames)
         t = best_of(fast_epoch(mcfg, d, cfg), repeats)
-        recs.append({"frames": d.n_frames, "s_per_epoch": t, "us_per_frame": 1e6 * t / d.n_frames})
-        print(f"{d.n_frames:6d} frames: {t:6.2f} s/epoch, {1e6 * t / d.n_frames:6.1f} us/frame")
+        peak = peak_memory(fast_epoch(mcfg, d, cfg))
+        rows_mib = d.rows.nbytes / 2**20
+        recs.append(
+            {
+                "frames": d.n_frames,
+                "s_per_epoch": t,
+                "us_per_frame": 1e6 * t / d.n_frames,
+                "peak_mib_beyond_rows": peak,
+                "rows_mib": rows_mib,
+            }
+        )
+        print(
+            f"{d.n_frames:6d} frames: {t:6.2f} s/epoch, {1e6 * t / d.n_frames:6.1f} us/frame, "
+            f"peak {peak:5.1f} MiB beyond the rows ({rows_mib:.1f} MiB)"
+        )
     out["scaling"] = recs
 
 

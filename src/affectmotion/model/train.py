@@ -69,20 +69,6 @@ class TrainConfig:
     eval_seed: int = 20150921
     divergence_factor: float = 20.0  # epoch error above this times the best so far -> stop
 
-    # settings a resumed run must share with the run it continues
-    RESUME_KEYS = (
-        "batch_size",
-        "cd_steps",
-        "lr",
-        "lr_autoregressive",
-        "weight_decay",
-        "initial_momentum",
-        "momentum",
-        "momentum_epochs",
-        "past_noise_std",
-        "balance",
-    )
-
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.batch_size < 1 or self.cd_steps < 1:
             raise ConfigError(
