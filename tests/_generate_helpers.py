@@ -163,3 +163,11 @@ def random_positions_checkpoint(data_root: Path, n_clips: int = 3) -> Checkpoint
         seeds=prep.train.seed_windows(2),
         context=coding,
     )
+
+
+def cache_dir(request, tmp_path_factory) -> Path:
+    """pytest's cache folder for the trained model (the session's temp folder without it)."""
+    cache = getattr(request.config, "cache", None)
+    if cache is not None:
+        return Path(cache.mkdir("affectmotion-generate"))
+    return tmp_path_factory.getbasetemp() / "affectmotion-generate"

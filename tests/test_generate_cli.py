@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _generate_helpers import trained_checkpoint_path, walk_paths
+from _generate_helpers import cache_dir, trained_checkpoint_path, walk_paths
 from affectmotion.cli import main
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.model.checkpoint import load_checkpoint
@@ -15,9 +15,8 @@ from test_export import parse_with_three
 
 
 @pytest.fixture(scope="session")
-def model_path(data_root: Path, request) -> Path:
-    cache = Path(request.config.cache.mkdir("affectmotion-generate"))
-    return trained_checkpoint_path(data_root, cache)
+def model_path(data_root: Path, request, tmp_path_factory) -> Path:
+    return trained_checkpoint_path(data_root, cache_dir(request, tmp_path_factory))
 
 
 def run(*args: str) -> int:

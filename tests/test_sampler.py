@@ -7,7 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _generate_helpers import random_checkpoint, trained_checkpoint, walk_clips, walk_paths
+from _generate_helpers import (
+    cache_dir,
+    random_checkpoint,
+    trained_checkpoint,
+    walk_clips,
+    walk_paths,
+)
 from affectmotion.corpus.clip import ZONES, zone_centre
 from affectmotion.errors import ConfigError
 from affectmotion.generate import quality as Q
@@ -238,7 +244,7 @@ SMALL_MODEL_LIMIT = (
 
 
 @pytest.fixture(scope="module")
-def trained(data_root: Path, request):
+def trained(data_root: Path, request, tmp_path_factory):
     """The packaged pretrained model when it is installed, else the small test model."""
     from affectmotion.errors import AffectMotionError
     from affectmotion.model.checkpoint import load_checkpoint
@@ -247,8 +253,7 @@ def trained(data_root: Path, request):
     try:
         return load_checkpoint(default_model_path()), True
     except AffectMotionError:
-        cache = Path(request.config.cache.mkdir("affectmotion-generate"))
-        return trained_checkpoint(data_root, cache), False
+        return trained_checkpoint(data_root, cache_dir(request, tmp_path_factory)), False
 
 
 @pytest.fixture
