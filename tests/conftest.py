@@ -7,9 +7,15 @@ root.  Real-data tests must fail (not skip) when it is missing, so CI cannot pas
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
-import pytest
+# One BLAS thread: the suite's matrices are small, and on this shared 2-core machine threaded
+# OpenBLAS runs a small training ~20x slower. Set before NumPy is first imported.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
