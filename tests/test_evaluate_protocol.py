@@ -101,10 +101,11 @@ def test_recorded_ideal_and_report_files(ref, tmp_path):
     # the big zones split by take: features of one half are close to the other half
     assert rec["per_zone"]["NVNA"]["fid"] < 5 and rec["per_zone"]["NVNA"]["npss"] < 0.1
     report = assemble_report(ref, [rec], {"title": "test", "seed": 2})
-    assert any("Valence is weakly" in w for w in report["warnings"]) == (
-        report["recogniser"]["held_out"]["valence"]["balanced_accuracy"] < 0.6
-        or report["recogniser"]["held_out"]["valence"]["spearman"] < 0.5
-    )
+    v = report["recogniser"]["held_out"]["valence"]
+    weak = v["balanced_accuracy"] < 0.7 or v["spearman"] < 0.6
+    weak |= any(row[i] < 0.5 * sum(row) for i, row in enumerate(v["confusion"]) if sum(row))
+    assert any("Valence is weakly" in w for w in report["warnings"]) == weak
+    print("\n" + "\n".join(report["warnings"]))
     jpath, hpath = write_report(tmp_path, report, set_plot_data(ref, {}))
     data = json.loads(jpath.read_text())  # strict JSON: NaN would not parse with allow_nan off
     assert data["sets"][0]["name"] == "recorded (held-out)"

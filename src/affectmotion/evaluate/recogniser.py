@@ -8,10 +8,10 @@ For each affect dimension it fits, on standardised window features,
 
 Samples are weighted so that every affect zone (combination of levels) has the same total weight:
 the Bandai walks have ~6,000 frames per neutral-valence zone and a few hundred in the others, and
-an unweighted fit would learn the big zones only. The default penalties (ridge 1, logistic 0.01)
-were chosen by grouped cross-validation on the Bandai walks (benchmarks/bench_evaluate.py); the
-held-out figures barely change between ridge 0.1 and 100, while a strong logistic penalty
-(>= 1) blurs the low and neutral arousal levels.
+an unweighted fit would learn the big zones only. The default penalties (ridge 10, logistic 0.1)
+come from grouped cross-validation on the Bandai walks (``benchmarks/bench_evaluate.py
+recogniser --sweep``, 5 seeds): the held-out figures barely move for ridge 1-100 or logistic
+0.001-0.1, while a logistic penalty of 1 blurs the low and neutral arousal levels.
 A clip's rating is the mean of its windows' values and of their level probabilities.
 
 :func:`cross_validate` gives the held-out figures that every report quotes as the recogniser's
@@ -160,8 +160,8 @@ class AffectRecogniser:
         settings: free-form JSON-able settings saved with the model (window length, fps ...).
     """
 
-    alpha: float = 1.0
-    lam: float = 0.01
+    alpha: float = 10.0
+    lam: float = 0.1
     dimensions: tuple[str, ...] = DIMENSIONS
     feature_names: list[str] = field(default_factory=list)
     settings: dict = field(default_factory=dict)

@@ -28,8 +28,8 @@ KEY_FEATURES = (
     "speed", "cadence", "stride_length", "head_inclination", "trunk_flexion", "arm_swing",
     "jerk_mean", "effort_weight", "qom", "expansion_volume",
 )  # fmt: skip
-WEAK_VALENCE_BALANCED = 0.6
-WEAK_VALENCE_SPEARMAN = 0.5
+WEAK_BALANCED = 0.7
+WEAK_SPEARMAN = 0.6
 
 
 def json_safe(obj: object) -> object:
@@ -48,24 +48,32 @@ def json_safe(obj: object) -> object:
 
 
 def recogniser_warnings(held_out: Mapping) -> list[str]:
-    """Plain-language warnings about the recogniser's held-out figures."""
+    """Plain-language warnings where the recogniser is weak on held-out recordings: a balanced
+    accuracy under 0.7, a Spearman correlation under 0.6, or a level recognised in fewer than
+    half of its held-out clips."""
     out = []
-    v = held_out.get("valence", {})
-    a = held_out.get("arousal", {})
-    bal, rho = v.get("balanced_accuracy"), v.get("spearman")
-    if (
-        bal is not None
-        and rho is not None
-        and (bal < WEAK_VALENCE_BALANCED or not rho >= WEAK_VALENCE_SPEARMAN)
-    ):
-        out.append(
-            f"Valence is weakly recognised even on held-out recordings (balanced accuracy "
-            f"{bal:.2f}, Spearman {rho:.2f}): valence figures of generated clips mean little "
-            "beyond that ceiling."
-        )
-    abal = a.get("balanced_accuracy")
-    if abal is not None and abal < 0.6:
-        out.append(f"Arousal is weakly recognised on held-out recordings ({abal:.2f}).")
+    for dim in ("valence", "arousal"):
+        d = held_out.get(dim, {})
+        bal, rho, cm = d.get("balanced_accuracy"), d.get("spearman"), d.get("confusion")
+        if bal is None:
+            continue
+        weak_levels = []
+        if cm:
+            for lev, row in zip(LEVEL_LABELS, cm, strict=True):
+                n = sum(row)
+                right = row[LEVEL_LABELS.index(lev)]
+                if n and right / n < 0.5:
+                    weak_levels.append(f"{lev} {dim} in {right} of {n} held-out clips")
+        if bal < WEAK_BALANCED or rho is None or rho < WEAK_SPEARMAN or weak_levels:
+            text = (
+                f"{dim.capitalize()} is weakly recognised on held-out recordings (balanced "
+                f"accuracy {bal:.2f}, Spearman {_fmt(rho, 2)}"
+            )
+            if weak_levels:
+                text += "; recognised: " + ", ".join(weak_levels)
+            out.append(
+                text + f"): {dim} figures of generated clips mean little beyond that ceiling."
+            )
     return out
 
 
