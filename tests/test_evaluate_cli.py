@@ -102,3 +102,21 @@ def test_bad_labels_file(tmp_path, data_root, capsys):
     assert main(["evaluate", "--files", str(f), "--labels", str(labels), "--out",
                  str(tmp_path / "o")]) == 2  # fmt: skip
     assert "labels.csv:1" in capsys.readouterr().err
+
+
+def test_crbm_baseline_is_trained_saved_and_reused(tiny_model, tmp_path, data_root):
+    from affectmotion.model.checkpoint import load_checkpoint
+
+    common = ["evaluate", "--model", str(tiny_model), "--data", str(data_root), "--quiet"]
+    common += ["--clips-per-zone", "1", "--seconds", "3", "--transitions", "0", "--gibbs", "2"]
+    out = tmp_path / "a"
+    assert main([*common, "--baselines", "crbm", "--crbm-epochs", "1", "--out", str(out)]) == 0
+    crbm = load_checkpoint(out / "crbm.npz")
+    assert crbm.model.kind == "crbm" and crbm.model.n_hidden == 16
+    r = _report(out)
+    assert [s["name"] for s in r["sets"]] == ["recorded (held-out)", "generated", "crbm"]
+    assert r["sets"][2]["n_clips"] + len(r["sets"][2].get("diverged", [])) == 9
+    out2 = tmp_path / "b"
+    argv = [*common, "--baselines", "", "--crbm", str(out / "crbm.npz"), "--out", str(out2)]
+    assert main(argv) == 0
+    assert _report(out2)["sets"][2] == r["sets"][2]  # same CRBM, same seed: same scores

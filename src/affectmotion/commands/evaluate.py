@@ -25,6 +25,7 @@ from affectmotion.errors import ConfigError
 
 DEFAULT_CORPUS = "bandai-walk"
 BASELINES = ("repeat-last", "linear-ar")
+ALL_BASELINES = (*BASELINES, "crbm")
 
 
 def _positive_int(text: str) -> int:
@@ -176,8 +177,12 @@ def cmd_model(args: argparse.Namespace) -> int:
     ref_clips, ref = _reference(args, corpus, fps, rng)
     baselines = [b for b in (args.baselines or "").split(",") if b]
     for b in baselines:
-        if b not in BASELINES:
-            raise ConfigError(f"--baselines: unknown baseline {b!r} (use {', '.join(BASELINES)})")
+        if b not in ALL_BASELINES:
+            raise ConfigError(
+                f"--baselines: unknown baseline {b!r} (use {', '.join(ALL_BASELINES)})"
+            )
+    if "crbm" in baselines and args.crbm:
+        raise ConfigError("give --crbm CKPT or the 'crbm' baseline (which trains one), not both")
     model_name = "generated"
     if args.holdout_zone:
         zone = args.holdout_zone.upper()
@@ -193,6 +198,8 @@ def cmd_model(args: argparse.Namespace) -> int:
     n_frames = round(args.seconds * fps)
     predictors = [G.GibbsPredictor(model_name, args.gibbs)]
     for b in baselines:
+        if b == "crbm":
+            continue
         predictors.append(
             G.repeat_last_baseline(ckpt)
             if b == "repeat-last"
@@ -201,6 +208,17 @@ def cmd_model(args: argparse.Namespace) -> int:
     crbm = None
     if args.crbm:
         crbm = load_checkpoint(args.crbm)
+        if getattr(crbm.model, "kind", "") != "crbm":
+            raise ConfigError(f"--crbm {args.crbm}: not a CRBM checkpoint")
+    elif "crbm" in baselines:
+        from affectmotion.model.checkpoint import save_checkpoint
+
+        _say(args, f"training the CRBM baseline ({args.crbm_epochs} epochs)")
+        crbm = G.train_crbm_baseline(
+            ckpt, ref_clips, np.random.default_rng([args.seed, 2]), args.crbm_epochs, progress
+        )
+        saved = save_checkpoint(Path(args.out) / "crbm.npz", crbm)
+        _say(args, f"saved the CRBM baseline to {saved} (reuse it with --crbm)")
     sets, tables = [score_recorded(ref, rng)], {}
     gen_rngs = rng.spawn(len(predictors) + 2)
     for pred, prng in zip(predictors, gen_rngs, strict=False):
@@ -282,7 +300,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", metavar="DIR", default=None, help="data root")
     p.add_argument("--out", metavar="DIR", required=True, help="folder for the report")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--clips-per-zone", dest="clips_per_zone", type=_positive_int, default=8)
+    p.add_argument(
+        "--clips-per-zone",
+        dest="clips_per_zone",
+        type=_positive_int,
+        default=8,
+        help="generated clips per zone (default 8)",
+    )
     p.add_argument("--seconds", type=_positive_float, default=8.0, help="length of each clip")
     p.add_argument("--gibbs", type=_positive_int, default=30, help="Gibbs steps per frame")
     p.add_argument(
@@ -299,8 +323,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="epochs for the --holdout-zone model (default: the model's config)",
     )
     p.add_argument("--baselines", default=",".join(BASELINES),
-                   help="comma-separated baselines to score too ('' for none)")  # fmt: skip
+                   help="comma-separated baselines: repeat-last, linear-ar (default both), "
+                   "crbm (trains one; slow) or '' for none")  # fmt: skip
     p.add_argument("--crbm", metavar="CKPT", help="a trained CRBM baseline checkpoint")
+    p.add_argument(
+        "--crbm-epochs",
+        dest="crbm_epochs",
+        type=_positive_int,
+        default=10,
+        help="epochs for the 'crbm' baseline trained here (it is saved as OUT/crbm.npz; a fair "
+        "CRBM needs the FCRBM's training budget: train it once, then pass --crbm)",
+    )
     p.add_argument("--recogniser", metavar="NPZ", help="reuse a saved recogniser")
     p.add_argument("--name", help="name of the scored file set in the report")
     p.add_argument("--csv-fps", dest="csv_fps", type=_positive_float, default=None,
@@ -312,7 +345,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 _FLAGS = (
     "model", "files", "labels", "corpus", "data", "out", "seed", "clips_per_zone", "seconds",
-    "gibbs", "transitions", "holdout_zone", "holdout_epochs", "baselines", "crbm", "recogniser",
+    "gibbs", "transitions", "holdout_zone", "holdout_epochs", "baselines", "crbm", "crbm_epochs",
+    "recogniser",
     "name", "csv_fps", "skeleton",
 )  # fmt: skip
 

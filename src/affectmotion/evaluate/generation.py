@@ -351,3 +351,49 @@ def train_without_zone(
     trainer = Trainer(model, prep.train, tcfg, rng, template=template, progress=progress)
     result = trainer.run()
     return dataclasses.replace(template, model=result.model)
+
+
+def train_crbm_baseline(
+    checkpoint: Any,
+    clips: Sequence,
+    rng: np.random.Generator,
+    epochs: int,
+    progress: bool = False,
+) -> Any:
+    """The CRBM without context gating (context only in the biases), trained by the project's
+    Trainer on the checkpoint's training clips with its representation, hidden units, order
+    and training settings (``epochs`` epochs), as a checkpoint sharing the model's seeds."""
+    from affectmotion.model.baselines import CRBM, CRBMConfig
+    from affectmotion.model.data import prepare_data
+    from affectmotion.model.train import TrainConfig, Trainer
+
+    train_names = set(checkpoint.meta.get("train_clips", []))
+    use = [c for c in clips if not train_names or c.name in train_names]
+    if not use:
+        raise ConfigError("none of the checkpoint's training clips is in the corpus given")
+    prep = prepare_data(
+        use,
+        checkpoint.context,
+        int(checkpoint.model.order),
+        holdout=["none"],
+        representation=checkpoint.representation,
+    )
+    cfg = dict(checkpoint.config.get("train", {}))
+    cfg["epochs"] = int(epochs)
+    tcfg = TrainConfig.from_dict(cfg)
+    ccfg = CRBMConfig(
+        n_visible=prep.train.n_visible,
+        n_context=checkpoint.context.n_dims,
+        n_hidden=int(checkpoint.model.n_hidden),
+        order=int(checkpoint.model.order),
+    )
+    model = CRBM.init(ccfg, rng)
+    result = Trainer(model, prep.train, tcfg, rng, progress=progress).run()
+    meta = {**checkpoint.meta, "baseline": "crbm", "epochs": int(epochs)}
+    return dataclasses.replace(
+        checkpoint,
+        model=result.model,
+        config={**checkpoint.config, "train": tcfg.to_dict()},
+        meta=meta,
+        train_state=None,
+    )
