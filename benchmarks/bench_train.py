@@ -28,6 +28,7 @@ import platform
 import sys
 import time
 import tracemalloc
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -329,7 +330,9 @@ def scaling(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
     out["scaling"] = recs
 
 
-def quality(prep, epochs: int, out: dict, save: Path | None) -> None:
+def quality(
+    prep, epochs: int, out: dict, save: Path | None, noises: list[float], crbm: bool
+) -> None:
     tr, held = prep.train, prep.heldout
     print(
         f"\n== quality on bandai-walk held-out clips ({len(prep.heldout_clips)} clips, "
@@ -338,19 +341,18 @@ def quality(prep, epochs: int, out: dict, save: Path | None) -> None:
     D, L = tr.n_visible, tr.coding.n_dims
     idx = held.valid
     res: dict = {"epochs": epochs, "heldout_clips": prep.heldout_clips}
+    base = TrainConfig(epochs=epochs, eval_every=0, checkpoint_every=0)
     res["repeat_last"] = {"one_step": repeat_last_error(held, idx)}
     res["repeat_last"].update(free_run_report(RepeatLast(N), held, 300, np.random.default_rng(0)))
     lin = LinearAR.fit(tr)
     res["linear_ar"] = {"one_step": one_step_error(lin, held, idx, None)}
     res["linear_ar"].update(free_run_report(lin, held, 300, np.random.default_rng(0)))
-    variants = {
-        "fcrbm_paper": ("fcrbm", TrainConfig(epochs=epochs, eval_every=0, checkpoint_every=0)),
-        "fcrbm_no_past_noise": (
-            "fcrbm",
-            TrainConfig(epochs=epochs, eval_every=0, checkpoint_every=0, past_noise_std=0.0),
-        ),
-        "crbm_paper": ("crbm", TrainConfig(epochs=epochs, eval_every=0, checkpoint_every=0)),
-    }
+    variants = {}
+    for std in noises:
+        label = "fcrbm_paper" if std == 1.0 else f"fcrbm_past_noise_{std:g}"
+        variants[label] = ("fcrbm", replace(base, past_noise_std=std))
+    if crbm:
+        variants["crbm_paper"] = ("crbm", base)
     for name, (kind, cfg) in variants.items():
         rng = np.random.default_rng(0)
         if kind == "fcrbm":
@@ -411,6 +413,14 @@ def main() -> int:
     ap.add_argument("--json", default=None, help="write the figures here")
     ap.add_argument("--wall", action="store_true", help="time with the wall clock, not CPU time")
     ap.add_argument("--save-models", default=None, help="folder for the quality models")
+    ap.add_argument(
+        "--past-noise",
+        type=float,
+        nargs="+",
+        default=[1.0, 0.0],
+        help="train one FCRBM per noise std on the past (1 = the paper's)",
+    )
+    ap.add_argument("--no-crbm", action="store_true", help="skip the CRBM baseline")
     args = ap.parse_args()
     global CLOCK
     if args.wall:
@@ -445,7 +455,7 @@ def main() -> int:
         save = Path(args.save_models) if args.save_models else None
         if save:
             save.mkdir(parents=True, exist_ok=True)
-        quality(prep, args.quality_epochs, out, save)
+        quality(prep, args.quality_epochs, out, save, args.past_noise, not args.no_crbm)
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2))
     return 0

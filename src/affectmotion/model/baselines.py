@@ -241,4 +241,5 @@ class CRBM(GibbsModel):
         return type(self).from_arrays(self.config, self.to_arrays(), backend)
 
     def weight_norms(self) -> dict[str, float]:
-        return {k: float(np.linalg.norm(v)) for k, v in self.to_arrays().items()}
+        with np.errstate(over="ignore", invalid="ignore"):
+            return {k: float(np.linalg.norm(v)) for k, v in self.to_arrays().items()}

@@ -236,7 +236,7 @@ class FCRBM(GibbsModel):
     def init(
         cls, config: FCRBMConfig, rng: np.random.Generator, backend: Backend | None = None
     ) -> FCRBM:
-        """Weights 0.01 * N(0, 1), biases 0 (R starts at the identity-like 0.01 N(0,1) too)."""
+        """Weights (R included) 0.01 * N(0, 1), biases 0, as in Taylor's code."""
         params = {}
         for name, shape in config.param_shapes().items():
             if name in cls.BIASES:
@@ -396,7 +396,9 @@ class FCRBM(GibbsModel):
         return type(self).from_arrays(self.config, self.to_arrays(), backend)
 
     def weight_norms(self) -> dict[str, float]:
-        return {k: float(np.linalg.norm(v)) for k, v in self.to_arrays().items()}
+        """Frobenius norm of every parameter (inf/nan once training has diverged)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            return {k: float(np.linalg.norm(v)) for k, v in self.to_arrays().items()}
 
     def config_dict(self) -> dict:
         return self.config.to_dict()
