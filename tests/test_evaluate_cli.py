@@ -49,6 +49,7 @@ def test_files_mode_on_recordings(tmp_path, data_root, capsys):
     assert files_set["n_clips"] == 5
     assert {c["commanded_zone"] for c in files_set["clips"]} == {"HVHA", "LVLA", "LVHA", "NVLA"}
     assert r["recogniser"]["held_out"]["arousal"]["balanced_accuracy"] > 0.7
+    assert any("skeleton ecu3 differs" in w for w in r["warnings"])  # the MoDa CSV
     assert (out / "report.html").stat().st_size > 10_000
     # the saved recogniser reads back and rates the files as the report says
     rec = AffectRecogniser.load(out / "recogniser.npz")

@@ -418,6 +418,14 @@ def score_clips(
         result["too_short"] = dropped
     if cand.invalid:
         result["diverged"] = list(cand.invalid)
+    ref_kinds = {b.roles.kind for b in rec.bodies}
+    other = sorted({b.roles.kind for b in cand.bodies} - ref_kinds)
+    if other:
+        result.setdefault("notes", []).append(
+            f"skeleton {', '.join(other)} differs from the recordings' "
+            f"({', '.join(sorted(ref_kinds))}): features are in metres and relative to body "
+            "size, but expect a shift in recognition and distances"
+        )
     result["valid_fraction"] = cand.n_clips / (cand.n_clips + len(cand.invalid) + len(dropped))
     result["foot_skating"] = {
         "ratio": float(np.mean([s.ratio for s in skate])),
