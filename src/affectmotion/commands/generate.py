@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from affectmotion.errors import ConfigError
+from affectmotion.generate.sampler import DEFAULT_GUARD
 
 
 def _number(text: str) -> float:
@@ -173,7 +174,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     seed = args.seed
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**32))
-    sampler = Sampler(ckpt.model, n_gibbs=args.gibbs)
+    guard = None if args.no_guard else DEFAULT_GUARD
+    sampler = Sampler.for_checkpoint(ckpt, n_gibbs=args.gibbs, guard=guard)
     gen = generate(
         ckpt,
         schedule,
@@ -268,6 +270,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         dest="seed_clip",
         metavar="CLIP",
         help="start from the end of this clip (BVH, or position CSV) instead of a seed window",
+    )
+    p.add_argument(
+        "--no-guard",
+        action="store_true",
+        help="the paper's procedure exactly: do not clip frames to the training rows' range "
+        f"(default: clip to it widened by {round(DEFAULT_GUARD * 100)}%% of it on each side)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_generate)

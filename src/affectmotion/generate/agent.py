@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 from affectmotion.errors import ConfigError
 from affectmotion.generate.sampler import (
     DEFAULT_GIBBS,
+    DEFAULT_GUARD,
     DEFAULT_INIT_NOISE,
     Sampler,
     pick_seed,
@@ -301,13 +302,14 @@ class Crowd:
         record: bool = False,
         sampler: Sampler | None = None,
         poses: bool = True,
+        guard: float | None = DEFAULT_GUARD,
     ) -> None:
         if int(n_agents) < 0:
             raise ConfigError(f"a crowd needs >= 0 agents, got {n_agents}")
         n = int(n_agents)
         self.checkpoint = checkpoint
         self.coding = checkpoint.context
-        self.sampler = sampler or Sampler(checkpoint.model, n_gibbs, init_noise)
+        self.sampler = sampler or Sampler.for_checkpoint(checkpoint, n_gibbs, init_noise, guard)
         self.order, self.D = self.sampler.order, self.sampler.n_visible
         self.L = self.coding.n_dims
         self.make_poses = bool(poses)

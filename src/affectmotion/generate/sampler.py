@@ -41,6 +41,10 @@ from affectmotion.generate.schedule import Schedule
 
 DEFAULT_GIBBS = 30
 DEFAULT_INIT_NOISE = 0.05
+# Range guard (beyond the paper): each generated frame is clipped to the training rows' range,
+# widened by this fraction of it on each side. It keeps a free run that leaves the data (an
+# unrecorded zone, a far extrapolation) from running away; ``None`` is the paper's procedure.
+DEFAULT_GUARD = 0.25
 _F32 = np.float32
 
 
@@ -274,6 +278,7 @@ class Sampler:
         n_gibbs: int = DEFAULT_GIBBS,
         init_noise: float = DEFAULT_INIT_NOISE,
         method: str = "auto",
+        bounds: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         if int(n_gibbs) < 0:
             raise ConfigError(f"the number of Gibbs steps must be >= 0, got {n_gibbs}")
@@ -283,6 +288,12 @@ class Sampler:
             if not hasattr(model, attr):
                 raise ConfigError(f"{type(model).__name__} is not a Gibbs-sampled model")
         self.model = model
+        self.bounds = None
+        if bounds is not None:
+            lo, hi = (np.asarray(x, dtype=_F32) for x in bounds)
+            if lo.shape != (int(model.n_visible),) or hi.shape != lo.shape:
+                raise ConfigError(f"bounds must be two arrays of {model.n_visible} values")
+            self.bounds = (lo, hi)
         self.n_gibbs = int(n_gibbs)
         self.init_noise = float(init_noise)
         self.order = int(model.order)
@@ -313,7 +324,22 @@ class Sampler:
         z = np.array(np.broadcast_to(z, (B, self.n_context)), dtype=_F32, order="C")
         if len(rngs) != B:
             raise ConfigError(f"{B} streams need {B} generators, got {len(rngs)}")
-        return self.kernel.step(past, z, rngs)
+        v = self.kernel.step(past, z, rngs)
+        if self.bounds is not None:
+            np.clip(v, self.bounds[0], self.bounds[1], out=v)
+        return v
+
+    @classmethod
+    def for_checkpoint(
+        cls,
+        checkpoint: Any,
+        n_gibbs: int = DEFAULT_GIBBS,
+        init_noise: float = DEFAULT_INIT_NOISE,
+        guard: float | None = DEFAULT_GUARD,
+    ) -> Sampler:
+        """A sampler for a checkpoint's model, with the range guard of its training rows
+        (``guard`` = widening as a fraction of the range; ``None``: no guard)."""
+        return cls(checkpoint.model, n_gibbs, init_noise, bounds=guard_bounds(checkpoint, guard))
 
     def streams(self, seed_rows: np.ndarray, rngs: Sequence[np.random.Generator]) -> Streams:
         """Independent streams started from ``seed_rows`` ``(B, >=N, D)`` (the last N used)."""
@@ -367,6 +393,20 @@ class Streams:
         for t in tqdm(range(T), "generate", unit="frame", disable=not progress, leave=False):
             out[:, t] = self.step(z[:, t])
         return out
+
+
+def guard_bounds(checkpoint: Any, guard: float | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per-dimension (low, high) of the training rows widened by ``guard`` times their range."""
+    if guard is None:
+        return None
+    if not np.isfinite(guard) or guard < 0:
+        raise ConfigError(f"the range guard must be >= 0 (or off), got {guard}")
+    rep = checkpoint.representation
+    lo, hi = getattr(rep, "row_min_", None), getattr(rep, "row_max_", None)
+    if lo is None or hi is None:
+        return None  # rows without a fitted representation: nothing to guard with
+    pad = guard * (hi - lo)
+    return lo - pad, hi + pad
 
 
 # -- seeding ---------------------------------------------------------------------------------
@@ -489,6 +529,7 @@ def generate(
     seed_motion: Any = None,
     sampler: Sampler | None = None,
     progress: bool = False,
+    guard: float | None = DEFAULT_GUARD,
 ) -> Generation:
     """Generate ``count`` independent clips of ``n_frames`` frames following ``schedule``.
 
@@ -501,7 +542,7 @@ def generate(
     count = int(count)
     values = context_array(checkpoint, schedule, n_frames, count)
     rngs = stream_rngs(rng, count)
-    sampler = sampler or Sampler(checkpoint.model, n_gibbs, init_noise)
+    sampler = sampler or Sampler.for_checkpoint(checkpoint, n_gibbs, init_noise, guard)
     from affectmotion.representation.root import RootStart
 
     seeds, zones, sources, starts = [], [], [], []

@@ -52,7 +52,8 @@ class Representation:
     Fitted attributes: ``kind_`` ("bvh" or "positions"), ``fps_``, ``skeleton_`` (BVH) or
     ``point_names_``/``point_parents_`` (positions), ``all_names_`` (every raw dimension),
     ``keep_`` (mask of kept dimensions), ``constants_`` (values of the dropped ones), ``mean_``,
-    ``std_``, ``dim_names_`` (names of the D kept dimensions) and ``n_dims_``.
+    ``std_``, ``row_min_``/``row_max_`` (range of the standardised rows), ``dim_names_``
+    (names of the D kept dimensions) and ``n_dims_``.
     """
 
     def __init__(self, std_floor: float = STD_FLOOR) -> None:
@@ -97,6 +98,9 @@ class Representation:
         kept = raw[:, self.keep_]
         self.mean_ = kept.mean(axis=0)
         self.std_ = np.maximum(kept.std(axis=0), self.std_floor)
+        # the range of the standardised rows, for generation's range guard
+        self.row_min_ = (kept.min(axis=0) - self.mean_) / self.std_
+        self.row_max_ = (kept.max(axis=0) - self.mean_) / self.std_
         self.dim_names_ = [n for n, k in zip(self.all_names_, self.keep_, strict=True) if k]
         self.n_dims_ = len(self.dim_names_)
         return per_motion
@@ -289,6 +293,8 @@ class Representation:
             "constants": self.constants_,
             "mean": self.mean_,
             "std": self.std_,
+            "row_min": self.row_min_,
+            "row_max": self.row_max_,
         }
         if self.kind_ == "bvh":
             arrays["held_values"] = self.held_values_
@@ -337,6 +343,9 @@ class Representation:
         rep.constants_ = np.asarray(arrays["constants"], dtype=np.float64)
         rep.mean_ = np.asarray(arrays["mean"], dtype=np.float64)
         rep.std_ = np.asarray(arrays["std"], dtype=np.float64)
+        if "row_min" in arrays:  # absent in states written before the range guard existed
+            rep.row_min_ = np.asarray(arrays["row_min"], dtype=np.float64)
+            rep.row_max_ = np.asarray(arrays["row_max"], dtype=np.float64)
         rep.all_names_ = rep._raw_names()
         rep.dim_names_ = [n for n, k in zip(rep.all_names_, rep.keep_, strict=True) if k]
         rep.n_dims_ = len(rep.dim_names_)
