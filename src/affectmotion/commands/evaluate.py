@@ -98,7 +98,8 @@ def _finish(args, ref, sets, tables, meta, transitions=()) -> int:
             lines.append(
                 f"{s['name']}: zone {aff['zone']['accuracy']:.2f}, valence "
                 f"{aff['valence']['accuracy']:.2f}, arousal {aff['arousal']['accuracy']:.2f}, "
-                f"FID {s['overall']['fid']:.2f}, foot skating {s['foot_skating']['ratio']:.3f}"
+                f"FID {s.get('overall', {}).get('fid', float('nan')):.2f}, "
+                f"foot skating {s['foot_skating']['ratio']:.3f}"
             )
     for w in report["warnings"]:
         lines.append(f"warning: {w}")

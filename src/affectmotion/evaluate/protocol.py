@@ -445,9 +445,26 @@ def score_clips(
         result["multimodality"] = M.multimodality(
             clip_feat[lab], [cand.zones[i] for i in lab], DIVERSITY_PAIRS, rng
         )
-    result["overall"] = _quality(
-        ref, cand.x, rec.x, cand.bodies, rec.bodies, coords, rec_coords, rng
-    )
+    # overall distances: labelled clips only of the zones the recordings have (a commanded
+    # zone without recordings, e.g. HVLA, has nothing to be compared with); unlabelled: all
+    rec_zones = {z for z in rec.zones if z}
+    if labelled.any():
+        use = [c for c in range(cand.n_clips) if cand.zones[c] in rec_zones]
+        rz_all = [c for c in range(rec.n_clips) if rec.zones[c] in set(cand.zones)]
+    else:
+        use, rz_all = list(range(cand.n_clips)), list(range(rec.n_clips))
+    if use:
+        result["overall"] = _quality(
+            ref,
+            cand.x[np.isin(cand.clip, use)],
+            rec.x[np.isin(rec.clip, rz_all)],
+            [cand.bodies[c] for c in use],
+            [rec.bodies[c] for c in rz_all],
+            coords[np.isin(coord_clip, use)],
+            rec_coords[np.isin(rec_coord_clip, rz_all)],
+            rng,
+        )
+        result["overall"]["clips"] = len(use)
     per_zone = {}
     zones_present = sorted(
         {z for z in [*cand.zones, *cand.invalid_zones] if z}, key=ZONE_ORDER.index
