@@ -95,7 +95,13 @@ class GibbsPredictor(Predictor):
         self.name = name
         self.n_gibbs = n_gibbs
 
-    def run(self, checkpoint, values, rngs, progress):
+    def run(
+        self,
+        checkpoint: Any,
+        values: np.ndarray,
+        rngs: Sequence[np.random.Generator],
+        progress: bool,
+    ) -> tuple[np.ndarray, np.ndarray, list]:
         from affectmotion.generate.sampler import DEFAULT_GIBBS, generate
 
         gen = generate(
@@ -117,7 +123,13 @@ class RowPredictor(Predictor):
         self.model = model
         self.name = name
 
-    def run(self, checkpoint, values, rngs, progress):
+    def run(
+        self,
+        checkpoint: Any,
+        values: np.ndarray,
+        rngs: Sequence[np.random.Generator],
+        progress: bool,
+    ) -> tuple[np.ndarray, np.ndarray, list]:
         from affectmotion.generate.sampler import pick_seed
 
         seeds = np.stack(
@@ -155,7 +167,13 @@ def repeat_last_baseline(checkpoint: Any) -> RowPredictor:
     )
 
 
-def _motions(checkpoint: Any, rows, seeds, starts, names: Sequence[str]) -> list:
+def _motions(
+    checkpoint: Any,
+    rows: np.ndarray,
+    seeds: np.ndarray,
+    starts: Sequence[Any],
+    names: Sequence[str],
+) -> list:
     from affectmotion.generate.export import rows_to_motion
 
     out = []
@@ -240,7 +258,9 @@ def transition_set(
     ]
 
 
-def trajectory(recogniser: Any, clip: GeneratedClip, hop_s: float = 0.25):
+def trajectory(
+    recogniser: Any, clip: GeneratedClip, hop_s: float = 0.25
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Recognised valence/arousal over sliding windows of a clip, with the commanded values at
     the window centres: ``(times (W,), recognised (W, 2), commanded (W, 2))``."""
     body = to_body(clip.motion)

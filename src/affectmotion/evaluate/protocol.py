@@ -684,7 +684,9 @@ def read_labels(path: str | Path) -> dict[str, tuple[float, float]]:
     return out
 
 
-def _label_for(file: Path, labels: Mapping[str, tuple[float, float]], base: Path | None):
+def _label_for(
+    file: Path, labels: Mapping[str, tuple[float, float]], base: Path | None
+) -> tuple[float, float] | None:
     candidates = [str(file), file.name, file.stem]
     if base is not None:
         with contextlib.suppress(ValueError):
