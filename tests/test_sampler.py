@@ -257,8 +257,8 @@ def trained(data_root: Path, request, tmp_path_factory):
 
 
 # Measured on the shipped model (600 epochs on bandai-walk, see its model card): the unrecorded
-# zone HVLA and three of the four +-1.5 corners leave the 3x box or freeze; two of the four
-# Fig. 5 transitions change faster than the data or do not reach the new speed within 2 s.
+# zone HVLA and three of the four +-1.5 corners leave the 3x box or freeze; both ramps tested
+# change faster than the data or do not reach the new speed within 2 s.
 PRETRAINED_KNOWN_FAILURES = {
     "test_free_runs_stay_bounded_and_keep_walking[HVLA]",
     "test_free_runs_stay_bounded_and_keep_walking[corner+-]",
