@@ -197,6 +197,10 @@ def affect_scores(
             "balanced_accuracy": M.balanced_accuracy(tl[:, d], pred_levels[:, d]),
             "chance": 1.0 / 3.0,
             "confusion": M.confusion_matrix(tl[:, d], pred_levels[:, d], LEVELS).tolist(),
+            "recall": {
+                name: M.accuracy(pred_levels[tl[:, d] == lev, d], tl[tl[:, d] == lev, d])
+                for lev, name in zip(LEVELS, ("low", "neutral", "high"), strict=True)
+            },
             "spearman": M.spearman(true[:, d], pred_values[:, d]),
             "mae": M.mae(true[:, d], pred_values[:, d]),
             "n": len(tl),

@@ -387,18 +387,21 @@ def render_html(report: Mapping, plots: Mapping[str, str | None]) -> str:
             "<p>Trained on recorded clips only; scored on held-out takes (grouped "
             "cross-validation, no take on both sides). Generated clips cannot be expected to be "
             "recognised better than this.</p><table><tr><th>dimension</th><th>accuracy</th>"
-            "<th>balanced</th><th>chance</th><th>Spearman</th><th>MAE</th></tr>"
+            "<th>balanced</th><th>chance</th><th>Spearman</th><th>MAE</th>"
+            "<th>recall low</th><th>neutral</th><th>high</th></tr>"
         )
         for dim in ("valence", "arousal"):
             d = ho.get(dim, {})
+            rec_cells = "".join(f"<td>{_fmt(_get(d, 'recall', lev))}</td>" for lev in LEVEL_LABELS)
             parts.append(
                 f"<tr><td>{dim}</td><td>{_fmt(d.get('accuracy'))}</td>"
                 f"<td>{_fmt(d.get('balanced_accuracy'))}</td><td>{_fmt(d.get('chance'))}</td>"
-                f"<td>{_fmt(d.get('spearman'))}</td><td>{_fmt(d.get('mae'))}</td></tr>"
+                f"<td>{_fmt(d.get('spearman'))}</td><td>{_fmt(d.get('mae'))}</td>{rec_cells}</tr>"
             )
         parts.append(
             f"<tr><td>zone</td><td>{_fmt(_get(ho, 'zone', 'accuracy'))}</td><td></td>"
-            f"<td>{_fmt(_get(ho, 'zone', 'chance'))}</td><td></td><td></td></tr></table>"
+            f"<td>{_fmt(_get(ho, 'zone', 'chance'))}</td><td></td><td></td><td></td><td></td>"
+            "<td></td></tr></table>"
         )
     parts.append("<h2>Summary</h2>")
     parts.append(
