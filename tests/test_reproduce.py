@@ -1,0 +1,49 @@
+"""``affectmotion reproduce paper``: Section V end to end, real data, the shipped model."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from affectmotion.cli import main
+from affectmotion.mocap.bvh import read_bvh
+
+
+def test_reproduce_paper_writes_every_section(data_root: Path, tmp_path: Path) -> None:
+    out = tmp_path / "repro"
+    args = ["reproduce", "paper", "--data", str(data_root), "--out", str(out), "--quiet"]
+    assert main([*args, "--clips-per-zone", "2", "--seconds", "4"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    zones = {z["zone"] for z in report["V.A"]}
+    assert {"HVHA", "NVNA", "LVLA", "HVLA"} <= zones
+    assert len(report["V.B"]) == 4
+    for t in report["V.B"]:
+        assert read_bvh(out / f"V.B_{t['transition']}.bvh").n_frames == 300
+        assert (out / f"V.B_{t['transition']}.png").stat().st_size > 1000
+    assert [p["commanded_arousal"] for p in report["V.C"]["points"]] == [
+        -1.5,
+        -1.0,
+        -0.5,
+        0.0,
+        0.5,
+        1.0,
+        1.5,
+    ]
+    for dim in ("valence", "arousal"):
+        mw = report["V.D"][dim]["mann_whitney"]
+        assert (mw["n1"], mw["n2"]) == (12, 10) and 0.0 <= mw["p"] <= 1.0
+        alpha = report["V.D"][dim]["cronbach_alpha"]
+        assert alpha is None or alpha <= 1.0
+    study = json.loads((out / "study" / "manifest.json").read_text())
+    assert len(study["clips"]) == 22
+    kinds = [c["source_kind"] for c in study["clips"]]
+    assert kinds.count("generated") == 10 and kinds.count("recorded") == 12
+    md = (out / "report.md").read_text()
+    for heading in ("V.A Expressivity", "V.B Transitions", "V.C Extrapolation", "V.D Validation"):
+        assert heading in md
+    assert "Cronbach's alpha 0.89" in md  # the paper's figure stands next to ours
+
+
+def test_reproduce_refuses_bad_arguments(tmp_path: Path, capsys) -> None:
+    assert main(["reproduce", "paper", "--out", str(tmp_path), "--clips-per-zone", "1"]) == 2
+    assert "--clips-per-zone" in capsys.readouterr().err
