@@ -16,7 +16,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.linalg import blas
 
 from affectmotion.errors import ConfigError
 
@@ -60,8 +59,9 @@ class Backend:
         """``(x > y)`` as float32 (the Bernoulli sample ``h = p > u``)."""
         raise NotImplementedError
 
-    def axpy(self, a: float, x: Array, y: Array) -> None:
-        """``y += a * x`` in place, without a temporary where the library allows."""
+    def axpy(self, a: float, x: Array, y: Array, scratch: Array | None = None) -> None:
+        """``y += a * x`` in place; ``scratch`` (shaped like x, may be x itself) spares a
+        temporary where the library needs one."""
         y += a * x
 
     def item(self, x: Array) -> float:
@@ -118,21 +118,16 @@ class NumpyBackend(Backend):
     def greater(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         return (x > y).astype(self.dtype)
 
-    def axpy(self, a: float, x: np.ndarray, y: np.ndarray) -> None:
-        if (
-            x.shape == y.shape
-            and x.dtype == y.dtype
-            and x.dtype.char in "fd"
-            and x.flags.c_contiguous
-            and y.flags.c_contiguous
-        ):
-            axpy = blas.saxpy if x.dtype.char == "f" else blas.daxpy
-            flat = y.reshape(-1)
-            out = axpy(x.reshape(-1), flat, a=a)
-            if out is not flat:  # BLAS worked on a copy
-                flat[...] = out
+    def axpy(
+        self, a: float, x: np.ndarray, y: np.ndarray, scratch: np.ndarray | None = None
+    ) -> None:
+        # NumPy's own ufuncs only: calling SciPy's BLAS here would wake a second OpenBLAS
+        # thread pool that fights NumPy's for the cores (3-5x slower with 2 threads)
+        if scratch is None:
+            y += y.dtype.type(a) * x
         else:
-            y += y.dtype.type(a) * x  # e.g. a strided view: one temporary
+            np.multiply(x, y.dtype.type(a), out=scratch)
+            y += scratch
 
     def all_finite(self, x: np.ndarray) -> bool:
         return bool(np.isfinite(x).all())
@@ -190,7 +185,7 @@ class TorchBackend(Backend):
     def greater(self, x: Any, y: Any) -> Any:
         return (x > y).to(self.dtype)
 
-    def axpy(self, a: float, x: Any, y: Any) -> None:
+    def axpy(self, a: float, x: Any, y: Any, scratch: Any = None) -> None:
         y.add_(x, alpha=a)
 
     def all_finite(self, x: Any) -> bool:

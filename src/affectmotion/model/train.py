@@ -442,16 +442,16 @@ class Trainer:
     # -- the loop -------------------------------------------------------------------------------
     def _update(self, stats: Mapping[str, Any], n: int, momentum: float) -> None:
         """``velocity = momentum * velocity + lr * (stats / n - wd * W); W += velocity``,
-        in place, without temporaries."""
+        in place, without temporaries (the statistics' arrays are reused as scratch)."""
         wd = self.config.weight_decay
         xp = self.xp
         for name, W in self.model.params.items():
             lr = self.learning_rate(name)
-            vel = self.velocity[name]
+            vel, s = self.velocity[name], stats[name]
             vel *= momentum
-            xp.axpy(lr / n, stats[name], vel)
+            xp.axpy(lr / n, s, vel, scratch=s)  # this batch's statistics are scratch now
             if wd and name not in self.model.BIASES:
-                xp.axpy(-lr * wd, W, vel)
+                xp.axpy(-lr * wd, W, vel, scratch=s)
             W += vel
 
     def _diverged(self, reason: str) -> TrainingDivergedError:
