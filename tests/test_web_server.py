@@ -330,12 +330,12 @@ def test_bvh_upload(checkpoint, data_root: Path) -> None:
 
 
 def test_an_agent_that_leaves_the_models_range_is_reset(checkpoint) -> None:
-    """The small test model diverges far outside its training states (here +3, +3, where its
-    root flies off within a second); the hub notices, resets that agent, and streaming goes on
-    with finite frames back near the origin."""
+    """Without the range guard the small test model diverges far outside its training states
+    (here +3, +3, where its root flies off within a second); the hub notices, resets that agent,
+    and streaming goes on with finite frames back near the origin."""
 
     async def main() -> None:
-        hub = Hub(checkpoint, fps=FPS, seed=6)
+        hub = Hub(checkpoint, fps=FPS, seed=6, guard=None)
         async with serving(hub) as url, aiohttp.ClientSession() as http:
             ws = await http.ws_connect(url + "/ws")
             hello = await hello_of(ws)

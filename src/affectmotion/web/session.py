@@ -27,7 +27,7 @@ import numpy as np
 
 from affectmotion.errors import ConfigError
 from affectmotion.generate.agent import Crowd
-from affectmotion.generate.sampler import DEFAULT_GIBBS
+from affectmotion.generate.sampler import DEFAULT_GIBBS, DEFAULT_GUARD
 from affectmotion.representation.root import RootStart
 from affectmotion.web import protocol
 from affectmotion.web.figure import figure_info
@@ -144,6 +144,7 @@ class Hub:
         n_gibbs: int | None = None,
         affect_rate: float = AFFECT_RATE,
         name: str = "model",
+        guard: float | None = DEFAULT_GUARD,
     ) -> None:
         if not (math.isfinite(fps) and fps > 0):
             raise ConfigError(f"fps must be a positive number, got {fps}")
@@ -165,7 +166,8 @@ class Hub:
             self._affect_cols = list(range(min(2, self.n_context)))
         self._seeds = np.random.SeedSequence(seed)
         self._ids = itertools.count(1)
-        self.crowd = Crowd(checkpoint, 0, n_gibbs=self.n_gibbs)
+        self.guard = guard
+        self.crowd = Crowd(checkpoint, 0, n_gibbs=self.n_gibbs, guard=guard)
         self.sessions: dict[str, Session] = {}
         self.members: list[Session] = []  # crowd order
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hub-step")
@@ -181,7 +183,9 @@ class Hub:
     # -- the figure -----------------------------------------------------------------------------
     def _describe_figure(self) -> dict[str, Any]:
         rep = self.checkpoint.representation
-        sample = Crowd(self.checkpoint, 1, rng=np.random.default_rng(0), n_gibbs=self.n_gibbs)
+        sample = Crowd(
+            self.checkpoint, 1, rng=np.random.default_rng(0), n_gibbs=self.n_gibbs, guard=self.guard
+        )
         zero = np.zeros(self.n_context, np.float32)
         pos = np.stack([sample.step_context(zero).positions[0] for _ in range(SAMPLE_FRAMES)])
         P = pos.shape[1]
