@@ -55,6 +55,10 @@ class Backend:
     def concat(self, xs: Sequence[Array], axis: int = 0) -> Array:
         raise NotImplementedError
 
+    def contiguous(self, x: Array) -> Array:
+        """``x`` in row-major memory (a copy of a transposed view, e.g. for repeated products)."""
+        raise NotImplementedError
+
     def greater(self, x: Array, y: Array) -> Array:
         """``(x > y)`` as float32 (the Bernoulli sample ``h = p > u``)."""
         raise NotImplementedError
@@ -114,6 +118,9 @@ class NumpyBackend(Backend):
 
     def concat(self, xs: Sequence[np.ndarray], axis: int = 0) -> np.ndarray:
         return np.concatenate(list(xs), axis=axis)
+
+    def contiguous(self, x: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(x)
 
     def greater(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         return (x > y).astype(self.dtype)
@@ -181,6 +188,9 @@ class TorchBackend(Backend):
 
     def concat(self, xs: Sequence[Any], axis: int = 0) -> Any:
         return self.torch.cat(list(xs), dim=axis)
+
+    def contiguous(self, x: Any) -> Any:
+        return x.contiguous()
 
     def greater(self, x: Any, y: Any) -> Any:
         return (x > y).to(self.dtype)

@@ -339,14 +339,16 @@ class FCRBM(GibbsModel):
         yF = c.yF
         u = xp.asarray(rng.random((k, v.shape[0], self.n_hidden), dtype=np.float32))
 
+        WhT, WvT = xp.contiguous(Wh.T), xp.contiguous(Wv.T)  # used k + 1 times: BLAS is
+        # faster on row-major operands than on transposed views
         vF0 = v @ Wv
-        h0 = xp.sigmoid(c.b_hat + (vF0 * yF) @ Wh.T)
+        h0 = xp.sigmoid(c.b_hat + (vF0 * yF) @ WhT)
         h = h0
         for step in range(k):
             hs = xp.greater(h, u[step])
-            vk = c.a_hat + ((hs @ Wh) * yF) @ Wv.T
+            vk = c.a_hat + ((hs @ Wh) * yF) @ WvT
             vFk = vk @ Wv
-            h = xp.sigmoid(c.b_hat + (vFk * yF) @ Wh.T)
+            h = xp.sigmoid(c.b_hat + (vFk * yF) @ WhT)
             if step == 0:  # reconstruction error after one step, as in Taylor's code
                 d1 = v - vk
                 recon = xp.item(xp.sum(d1 * d1)) / float(d1.shape[0] * d1.shape[1])
