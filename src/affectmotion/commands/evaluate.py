@@ -21,31 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
+from affectmotion.commands.argtypes import positive_float as _positive_float
+from affectmotion.commands.argtypes import positive_int as _positive_int
 from affectmotion.errors import ConfigError
 
 DEFAULT_CORPUS = "bandai-walk"
 BASELINES = ("repeat-last", "linear-ar")
 ALL_BASELINES = (*BASELINES, "crbm")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not np.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
 
 
 def _expand(patterns: list[str]) -> list[Path]:

@@ -18,38 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from affectmotion.commands.argtypes import non_negative_int as _non_negative_int
+from affectmotion.commands.argtypes import number as _number
+from affectmotion.commands.argtypes import positive_int as _positive_int
 from affectmotion.errors import ConfigError
 from affectmotion.generate.sampler import DEFAULT_GUARD
-
-
-def _number(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
 
 
 def _duration(text: str) -> tuple[float, str]:

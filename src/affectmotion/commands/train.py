@@ -23,6 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from affectmotion.commands.argtypes import non_negative_int as _non_negative_int
+from affectmotion.commands.argtypes import positive_float as _positive_float
+from affectmotion.commands.argtypes import positive_int as _positive_int
 from affectmotion.errors import ConfigError
 
 # flag -> (section, key) in the config
@@ -43,36 +46,6 @@ _OVERRIDES = {
     "holdout": ("data", "holdout"),
     "context": ("data", "context"),
 }
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
 
 
 def _non_negative_float(text: str) -> float:
