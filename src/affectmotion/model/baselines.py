@@ -227,19 +227,3 @@ class CRBM(GibbsModel):
             "b": xp.sum(dh, 0),
         }
         return CDResult(stats=stats, v_neg=vk, h_neg=hk, recon_error=recon)
-
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.array(self.xp.to_numpy(v), dtype=np.float32) for k, v in self.params.items()}
-
-    @classmethod
-    def from_arrays(
-        cls, config: CRBMConfig, arrays: Mapping[str, np.ndarray], backend: Backend | None = None
-    ) -> CRBM:
-        return cls(config, {k: arrays[k] for k in config.param_shapes()}, backend)
-
-    def to(self, backend: Backend) -> CRBM:
-        return type(self).from_arrays(self.config, self.to_arrays(), backend)
-
-    def weight_norms(self) -> dict[str, float]:
-        with np.errstate(over="ignore", invalid="ignore"):
-            return {k: float(np.linalg.norm(v)) for k, v in self.to_arrays().items()}

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -153,6 +154,28 @@ class GibbsModel:
     order: int
     n_visible: int
     n_hidden: int
+    params: dict[str, Array]
+    config: Any  # a config with ``param_shapes()``; the constructor is (config, params, backend)
+
+    # -- conversion (shared by every parameterised model) ---------------------------------------
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Parameters as float32 NumPy arrays (copies)."""
+        return {k: np.array(self.xp.to_numpy(v), dtype=np.float32) for k, v in self.params.items()}
+
+    @classmethod
+    def from_arrays(
+        cls, config: Any, arrays: Mapping[str, np.ndarray], backend: Backend | None = None
+    ) -> Any:
+        return cls(config, {k: arrays[k] for k in config.param_shapes()}, backend)
+
+    def to(self, backend: Backend) -> Any:
+        """The same parameters on another backend (a copy)."""
+        return type(self).from_arrays(self.config, self.to_arrays(), backend)
+
+    def weight_norms(self) -> dict[str, float]:
+        """Frobenius norm of every parameter (inf/nan once training has diverged)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            return {k: float(np.linalg.norm(v)) for k, v in self.to_arrays().items()}
 
     def condition(self, p: Array, z: Array) -> Conditioning:
         raise NotImplementedError
@@ -381,26 +404,6 @@ class FCRBM(GibbsModel):
         if self.config.learn_R:
             stats["R"] = z.T @ (gyF @ P["Wy"].T)
         return CDResult(stats=stats, v_neg=vk, h_neg=hk, recon_error=recon)
-
-    # -- conversion -----------------------------------------------------------------------------
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        """Parameters as float32 NumPy arrays (copies)."""
-        return {k: np.array(self.xp.to_numpy(v), dtype=np.float32) for k, v in self.params.items()}
-
-    @classmethod
-    def from_arrays(
-        cls, config: FCRBMConfig, arrays: Mapping[str, np.ndarray], backend: Backend | None = None
-    ) -> FCRBM:
-        return cls(config, {k: arrays[k] for k in config.param_shapes()}, backend)
-
-    def to(self, backend: Backend) -> FCRBM:
-        """The same parameters on another backend (a copy)."""
-        return type(self).from_arrays(self.config, self.to_arrays(), backend)
-
-    def weight_norms(self) -> dict[str, float]:
-        """Frobenius norm of every parameter (inf/nan once training has diverged)."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            return {k: float(np.linalg.norm(v)) for k, v in self.to_arrays().items()}
 
     def config_dict(self) -> dict:
         return self.config.to_dict()
