@@ -91,3 +91,20 @@ def moda_csv(moda_csv_paths: list[Path]):
     from affectmotion.mocap.positions import read_position_csv
 
     return {p: read_position_csv(p) for p in moda_csv_paths}
+
+
+# The frame counts of the MoDa position CSVs, as ../shared/data/README.md states them
+# ("Frames: HVHA 301, HVLA 701, ..."), at their native rate.
+@pytest.fixture(scope="session")
+def moda_position_frames() -> dict[str, int]:
+    return {
+        "HVHA": 301,
+        "HVLA": 701,
+        "HVNA": 401,
+        "LVHA": 221,
+        "LVLA": 1501,
+        "LVNA": 901,
+        "NVHA": 351,
+        "NVLA": 1101,
+        "NVNA": 801,
+    }

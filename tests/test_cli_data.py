@@ -115,23 +115,13 @@ def _zone_table(out: str) -> dict[str, tuple[int, int]]:
     return table
 
 
-def test_corpus_moda_positions(capsys, data_root):
+def test_corpus_moda_positions(capsys, data_root, moda_position_frames):
     code, out, _ = _run(
         capsys, "data", "corpus", "moda-positions", "--data", str(data_root), "--fps", "120"
     )
     assert code == 0
     zones = _zone_table(out)
-    expected = {
-        "HVHA": 301,
-        "HVLA": 701,
-        "HVNA": 401,
-        "LVHA": 221,
-        "LVLA": 1501,
-        "LVNA": 901,
-        "NVHA": 351,
-        "NVLA": 1101,
-        "NVNA": 801,
-    }
+    expected = moda_position_frames
     assert {z: f for z, (_c, f) in zones.items() if z != "total"} == expected
     assert zones["total"] == (9, sum(expected.values()))
     rows = _rows(out)

@@ -36,18 +36,6 @@ README_D1_ALL = {
     "LVNA": 2395,
     "LVLA": 2866,
 }
-# "Frames: HVHA 301, HVLA 701, ..." of the MoDa position CSVs
-README_MODA_POS = {
-    "HVHA": 301,
-    "HVLA": 701,
-    "HVNA": 401,
-    "LVHA": 221,
-    "LVLA": 1501,
-    "LVNA": 901,
-    "NVHA": 351,
-    "NVLA": 1101,
-    "NVNA": 801,
-}
 README_STYLES = {
     "happy": "HVHA",
     "proud": "HVNA",
@@ -139,11 +127,11 @@ def test_bandai_all_counts(data_root):
     assert len(contents) == 16
 
 
-def test_moda_positions_native_rate(data_root):
+def test_moda_positions_native_rate(data_root, moda_position_frames):
     clips = load_corpus("moda-positions", data_root=data_root, fps=120.0)
     assert len(clips) == 9
     assert {c.zone for c in clips} == set(ZONES)
-    assert {c.zone: c.n_frames for c in clips} == README_MODA_POS
+    assert {c.zone: c.n_frames for c in clips} == moda_position_frames
     for c in clips:
         assert isinstance(c.motion, PointMotion) and c.motion.fps == 120.0
         assert c.labels["actor"] == "Mered"
@@ -151,10 +139,10 @@ def test_moda_positions_native_rate(data_root):
         assert c.zone == zone
 
 
-def test_moda_positions_at_30fps(data_root):
+def test_moda_positions_at_30fps(data_root, moda_position_frames):
     clips = load_corpus("moda-positions", data_root=data_root)
     assert {c.zone: c.n_frames for c in clips} == {
-        z: (n - 1) // 4 + 1 for z, n in README_MODA_POS.items()
+        z: (n - 1) // 4 + 1 for z, n in moda_position_frames.items()
     }
     assert all(c.motion.fps == 30.0 for c in clips)
 

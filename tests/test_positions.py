@@ -17,18 +17,6 @@ from affectmotion.mocap.positions import (
     write_position_csv,
 )
 
-README_FRAMES = {
-    "HVHA": 301,
-    "HVLA": 701,
-    "HVNA": 401,
-    "LVHA": 221,
-    "LVLA": 1501,
-    "LVNA": 901,
-    "NVHA": 351,
-    "NVLA": 1101,
-    "NVNA": 801,
-}
-
 
 @pytest.fixture(scope="module")
 def skel_path(data_root):
@@ -53,11 +41,11 @@ def test_skeleton_file(skel_path):
     assert "Head_end" in sk.names  # 'Site' is named after its parent
 
 
-def test_every_position_csv_reads(moda_csv, skel_path):
+def test_every_position_csv_reads(moda_csv, skel_path, moda_position_frames):
     assert len(moda_csv) == 9
     for path, m in moda_csv.items():
         zone = path.stem.rsplit("_", 1)[1]
-        assert m.n_frames == README_FRAMES[zone], path
+        assert m.n_frames == moda_position_frames[zone], path
         assert m.positions.shape == (m.n_frames, 34, 3)
         assert m.fps == 120.0 and m.name == path.stem and m.source == path
         assert np.isfinite(m.positions).all()
