@@ -10,7 +10,8 @@ transitions.
 ``speed`` times the paper's sizes (D=66 for Bandai, H=400, F=300, N=6, 30 Gibbs steps; random
 weights unless ``--model``) for one stream (frames/s, latency per step) and crowds of 1, 16, 128
 and 512 agents (total frames/s), each against the plain NumPy loop over the model's equations in
-the same run. The other checks need a trained checkpoint; the training reference (joint ranges,
+the same run; then ``Crowd.step`` with its decoded poses (the shipped model unless ``--model``).
+The other checks need a trained checkpoint; the training reference (joint ranges,
 speeds, pose variance, largest frame-to-frame change) comes from the checkpoint's training clips.
 ``--threads N`` sets the BLAS thread count before NumPy loads (on a shared 2-core machine,
 multi-threaded BLAS spins against the other processes: 1 thread is usually fastest).
@@ -55,6 +56,7 @@ from affectmotion.generate.sampler import (  # noqa: E402
 from affectmotion.generate.schedule import constant, transition  # noqa: E402
 from affectmotion.model.checkpoint import load_checkpoint  # noqa: E402
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig  # noqa: E402
+from affectmotion.pretrained import default_model_path  # noqa: E402
 
 CORNERS = {"HVHA+": (1.5, 1.5), "HVLA+": (1.5, -1.5), "LVHA+": (-1.5, 1.5), "LVLA+": (-1.5, -1.5)}
 
@@ -139,6 +141,25 @@ def _crowd(model, sampler, pastB, rng, seconds: float, seed: int) -> None:
         f"{B / pl.mean():6.0f} [{B / np.median(pl):6.0f}]  (median step {med * 1e3:7.2f} ms: "
         f"{B / med / 30:5.0f} agents in real time at 30 fps)"
     )
+
+
+def pose_speed(ckpt, seconds: float, seed: int) -> None:
+    """What a game loop gets: ``Crowd.step`` (model rows and decoded poses: rotations,
+    quaternions, Euler channels, root transform, world positions) of a trained checkpoint."""
+    from affectmotion.generate.agent import Crowd
+
+    print("  crowd with poses (Crowd.step: rows + rotations, channels, root, positions):")
+    rng = np.random.default_rng(seed)
+    for B in (1, 16, 128, 512):
+        crowd = Crowd(ckpt, B, rng=seed)
+        state = rng.uniform(-1.5, 1.5, size=(B, 2))
+        v, a = state[:, 0], state[:, 1]
+        t = np.array(_timed(lambda c=crowd, v=v, a=a: c.step(v, a), seconds, 2))
+        med = np.median(t)
+        print(
+            f"    {B:4d} agents: {B / t.mean():6.0f} [{B / med:6.0f}] frames/s  (median step "
+            f"{med * 1e3:7.2f} ms: {B / med / 30:5.0f} agents in real time at 30 fps)"
+        )
 
 
 def paper_model(seed: int) -> FCRBM:
@@ -274,8 +295,9 @@ def main() -> int:
     args = ARGS
     assert args is not None
     if args.what == "speed":
-        model = load_checkpoint(args.model).model if args.model else paper_model(args.seed)
-        speed(model, args.seconds, args.seed)
+        ckpt = load_checkpoint(args.model or default_model_path())
+        speed(ckpt.model if args.model else paper_model(args.seed), args.seconds, args.seed)
+        pose_speed(ckpt, args.seconds, args.seed)
         return 0
     if not args.model:
         print("--model CHECKPOINT is needed for this benchmark", file=sys.stderr)

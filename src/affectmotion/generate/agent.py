@@ -34,6 +34,7 @@ from affectmotion.generate.sampler import (
     seed_rows_from_motion,
     stream_rngs,
 )
+from affectmotion.representation.expmap import expmap_to_matrices
 from affectmotion.representation.root import RootStart, yaw_matrices
 
 
@@ -144,11 +145,7 @@ class PoseDecoder:
         self.sk = sk
         self.names = list(sk.names)
         self.mover = int(rep.mover_)
-        self.mover_rot_cols = sk.rotation_columns(self.mover)
         self.mover_pos_cols = sk.position_columns(self.mover)
-        self.below = np.array(
-            [_below(sk.point_parents(True), k, self.mover) for k in range(self._n_points())]
-        )
         self.orders: dict[str, list[int]] = {}
         for j in range(sk.n_joints):
             if sk.rotation_order(j):
@@ -156,6 +153,16 @@ class PoseDecoder:
         self.order_cols = {
             o: np.array([sk.rotation_columns(j) for j in js]) for o, js in self.orders.items()
         }
+        # what does not change from frame to frame: the held channels, the local rotations
+        # they give (joints whose rotation is not a feature) and the mover's ancestors
+        self.held = np.zeros(sk.n_channels)
+        self.held[rep.held_cols_] = rep.held_values_
+        self.rest_rotations = sk.local_rotations(self.held[None])[0]
+        rw, pw = sk.world_transforms(self.held[None])
+        parent = int(sk.parents[self.mover])
+        self.anc_rot = rw[0, parent] if parent >= 0 else np.eye(3)
+        self.anc_pos = pw[0, parent] if parent >= 0 else np.zeros(3)
+        self.rot_joints = list(rep.rot_joints_)
 
     def _n_points(self) -> int:
         return self.sk.n_joints + len(self.sk.end_parents)
@@ -189,15 +196,15 @@ class PoseDecoder:
         c, s = np.cos(psi), np.sin(psi)
         gx = state.x + np.where(move, c * d[:, 1] + s * d[:, 2], 0.0)
         gz = state.z + np.where(move, -s * d[:, 1] + c * d[:, 2], 0.0)
-        # every agent's frame at the origin facing +Z
-        local = rows.copy()
-        for k in self.delta_dims:
-            if k is not None:
-                local[:, k] = -self.mean[k] / self.std[k]
-        base = self.rep.inverse_transform(local)
-        yaw = yaw_matrices(psi)
-        shift = np.stack([gx, np.zeros(B), gz], axis=1)
         if self.kind == "positions":
+            # every agent's frame at the origin facing +Z, then turned and moved
+            local = rows.copy()
+            for k in self.delta_dims:
+                if k is not None:
+                    local[:, k] = -self.mean[k] / self.std[k]
+            base = self.rep.inverse_transform(local)
+            yaw = yaw_matrices(psi)
+            shift = np.stack([gx, np.zeros(B), gz], axis=1)
             pos = base.positions @ np.swapaxes(yaw, 1, 2) + shift[:, None]
             out = {
                 "root_position": pos[:, 0].copy(),
@@ -207,27 +214,26 @@ class PoseDecoder:
             }
             return out, _RootState(psi, gx, gz, None)
         sk = self.sk
-        values = base.values.copy()
-        rw, pw = sk.world_transforms(base.values)
-        parent = int(sk.parents[self.mover])
-        anc_rot = rw[:, parent] if parent >= 0 else np.broadcast_to(np.eye(3), (B, 3, 3))
-        anc_pos = pw[:, parent] if parent >= 0 else np.zeros((B, 3))
-        # the mover: world rotation yaw @ R, world position shifted, back into its parent's frame
-        r_world = yaw @ rw[:, self.mover]
-        x_world = np.einsum("bij,bj->bi", yaw, pw[:, self.mover]) + shift
-        r_local = np.swapaxes(anc_rot, 1, 2) @ r_world
-        values[:, self.mover_pos_cols] = np.einsum(
-            "bji,bj->bi", anc_rot, x_world - anc_pos
-        )  # anc_rot^T (x - p)
-        order = sk.rotation_order(self.mover)
-        values[:, self.mover_rot_cols] = Rotation.from_matrix(r_local).as_euler(order, degrees=True)
-        # each triple the equivalent nearest the previous frame's (as_euler's own on the first)
+        # straight from the exp maps to local rotation matrices (the representation's inverse
+        # without its Euler round trip), the mover's placed by the integrated root
+        raw = np.tile(np.asarray(self.rep.constants_, np.float64), (B, 1))
+        raw[:, self.rep.keep_] = rows * self.std + self.mean
+        rot = np.broadcast_to(self.rest_rotations, (B, sk.n_joints, 3, 3)).copy()
+        n_rot = 3 * len(self.rot_joints)
+        rot[:, self.rot_joints] = expmap_to_matrices(raw[:, 7 : 7 + n_rot].reshape(B, -1, 3))
+        r_world = yaw_matrices(psi) @ expmap_to_matrices(raw[:, 4:7])
+        rot[:, self.mover] = self.anc_rot.T @ r_world
+        x_world = np.stack([gx, raw[:, 3], gz], axis=1)
+        values = np.broadcast_to(self.held, (B, sk.n_channels)).copy()
+        values[:, self.mover_pos_cols] = (x_world - self.anc_pos) @ self.anc_rot
+        # each Euler triple: the equivalent nearest the previous frame's (as_euler's on the first)
         prev = state.channels
-        for order, cols in self.order_cols.items():
-            e = values[:, cols]  # (B, k, 3)
-            values[:, cols] = _nearest_euler(e, order, None if prev is None else prev[:, cols])
-        rot = sk.local_rotations(values)
-        rw, pw = sk.world_transforms(values)
+        for order, joints in self.orders.items():
+            cols = self.order_cols[order]
+            values[:, cols] = _continuous_euler_step(
+                rot[:, joints], order, None if prev is None else prev[:, cols]
+            )
+        rw, pw = sk.world_transforms(values, rot_local=rot)
         if len(sk.end_parents):
             ends = pw[:, sk.end_parents] + np.einsum(
                 "beij,ej->bei", rw[:, sk.end_parents], sk.end_offsets
@@ -244,23 +250,6 @@ class PoseDecoder:
             "quaternions": quats,
         }
         return out, _RootState(psi, gx, gz, values)
-
-
-def _below(parents: np.ndarray, p: int, root: int) -> bool:
-    while p >= 0:
-        if p == root:
-            return True
-        p = int(parents[p])
-    return False
-
-
-def _nearest_euler(e: np.ndarray, order: str, prev: np.ndarray | None) -> np.ndarray:
-    """Each Euler triple of ``e`` (B, k, 3) replaced by the equivalent nearest ``prev`` (as
-    scipy's principal angles without one): the rule of
-    :func:`affectmotion.mocap.rotations.continuous_euler`."""
-    B, k = e.shape[:2]
-    mats = Rotation.from_euler(order, e.reshape(-1, 3), degrees=True).as_matrix()
-    return _continuous_euler_step(mats.reshape(B, k, 3, 3), order, prev)
 
 
 def _continuous_euler_step(mats: np.ndarray, order: str, prev: np.ndarray | None) -> np.ndarray:
