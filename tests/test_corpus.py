@@ -9,7 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from affectmotion.corpus import ZONES, Clip, load_corpus, load_manifest, read_annotation, zone_of
+from affectmotion.corpus import (
+    ZONES,
+    Clip,
+    load_corpus,
+    load_manifest,
+    phase_shifted,
+    read_annotation,
+    zone_of,
+)
 from affectmotion.errors import ConfigError, DataNotFoundError
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
@@ -145,6 +153,26 @@ def test_moda_positions_at_30fps(data_root, moda_position_frames):
         z: (n - 1) // 4 + 1 for z, n in moda_position_frames.items()
     }
     assert all(c.motion.fps == 30.0 for c in clips)
+
+
+def test_phase_shifted_moda_positions_use_every_recorded_frame(data_root, moda_position_frames):
+    native = load_corpus("moda-positions", data_root=data_root, fps=None)
+    assert {c.motion.fps for c in native} == {120.0}
+    clips = phase_shifted(native, 30.0)
+    assert len(clips) == 4 * len(native)
+    # the four phases of a take are its frames 0, 4, 8... / 1, 5, 9... and so on: every frame
+    # used exactly once, all in the take's group
+    for take in native:
+        phases = [c for c in clips if c.group == take.name]
+        assert [c.name for c in phases] == [take.name] + [f"{take.name}@{i}" for i in (1, 2, 3)]
+        assert sum(c.n_frames for c in phases) == moda_position_frames[take.zone]
+        for i, c in enumerate(phases):
+            assert c.motion.fps == 30.0 and c.zone == take.zone and c.labels["phase"] == i
+            np.testing.assert_array_equal(c.motion.positions, take.motion.positions[i::4])
+    # at the recorded rate (or a non-integer ratio) a clip stays one clip
+    bandai = load_corpus("bandai-walk", data_root=data_root, fps=None)[:3]
+    same = phase_shifted(bandai, 30.0)
+    assert [c.name for c in same] == [c.name for c in bandai] and "phase" not in same[0].labels
 
 
 def test_moda_bvh(data_root):

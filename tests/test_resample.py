@@ -154,6 +154,17 @@ def test_point_motions_resample_linearly(moda_csv):
     assert odd.names == m.names and (odd.parents == m.parents).all()
 
 
+def test_a_phase_starts_the_kept_frames_later(moda):
+    moda = moda[0]
+    out = resample(moda, moda.fps / 4, phase=3)
+    np.testing.assert_array_equal(out.values, moda.values[3::4])
+    assert resample(moda, None) is moda
+    with pytest.raises(ConfigError, match="phase 4"):
+        resample(moda, moda.fps / 4, phase=4)
+    with pytest.raises(ConfigError, match="integer ratio"):
+        resample(moda, moda.fps / 2.5, phase=1)
+
+
 @pytest.mark.parametrize("bad", [0.0, -30.0, float("nan"), float("inf")])
 def test_bad_target_fps(bandai, bad):
     with pytest.raises(ConfigError, match="fps"):

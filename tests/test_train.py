@@ -380,6 +380,19 @@ def test_cli_train_then_resume_equals_one_longer_run(
     assert "held-out one-step error" in capsys.readouterr().out
 
 
+def test_cli_phases_train_on_every_phase_and_resume(data_root: Path, tmp_path: Path) -> None:
+    out = tmp_path / "moda.npz"
+    common = ["train", "--out", str(out), "--quiet", "--data", str(data_root)]
+    small = ["--config", "small", "--hidden", "8", "--factors", "4", "--holdout", "none"]
+    args = [*common, "--corpus", "moda-positions", *small, "--phases", "--epochs", "1"]
+    assert main(args) == 0
+    ck = load_checkpoint(out)
+    assert len(ck.meta["train_clips"]) == 36  # 9 takes at 120 fps, 4 phases each at 30
+    assert ck.config["data"]["phases"] is True and ck.representation.fps_ == 30.0
+    assert main([*common, "--resume", "--epochs", "2"]) == 0  # resume reloads the same clips
+    assert len(load_checkpoint(out).history) == 2
+
+
 def test_cli_errors(manifest: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "m.npz"
     out.write_text("not a model")

@@ -3,7 +3,7 @@
     affectmotion train --corpus bandai-walk --data DIR --out model.npz [--config paper]
         [--epochs N] [--hidden 400 --factors 300 --order 6 --cd-steps k] [--resume]
         [--seed S] [--device cpu|cuda] [--fps 30] [--holdout auto|none|PATTERN...]
-        [--balance/--no-balance]
+        [--balance/--no-balance] [--phases]
 
 Settings come from a TOML config (``paper`` by default, ``small`` for smoke runs, or a file);
 flags override it. The model file is a checkpoint written every ``checkpoint_every`` epochs;
@@ -43,9 +43,20 @@ _OVERRIDES = {
     "checkpoint_every": ("train", "checkpoint_every"),
     "eval_every": ("train", "eval_every"),
     "fps": ("data", "fps"),
+    "phases": ("data", "phases"),
     "holdout": ("data", "holdout"),
     "context": ("data", "context"),
 }
+
+
+def _load_clips(corpus: str, data: str | None, options: dict, progress: bool) -> list:
+    """The corpus at the run's fps; with ``phases``, every phase of a faster recording."""
+    from affectmotion.corpus import load_corpus, phase_shifted
+
+    fps = float(options.get("fps", 30.0))
+    if options.get("phases"):
+        return phase_shifted(load_corpus(corpus, data, fps=None, progress=progress), fps)
+    return load_corpus(corpus, data, fps=fps, progress=progress)
 
 
 def _non_negative_float(text: str) -> float:
@@ -98,7 +109,6 @@ def _check_resume_overrides(args: argparse.Namespace, stored: dict) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from affectmotion.corpus import load_corpus
     from affectmotion.model.backend import get_backend
     from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
     from affectmotion.model.context import ContextCoding
@@ -133,7 +143,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             )
         seed = int(stored.get("seed", 0))
         coding = ckpt.context
-        clips = load_corpus(corpus, args.data, fps=float(run.data.get("fps", 30.0)))
+        clips = _load_clips(corpus, args.data, run.data, False)
         heldout_names = list(ckpt.meta.get("heldout_clips", []))
         prep = prepare_data(
             clips,
@@ -164,9 +174,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         names = tuple(run.data.get("context", ["valence", "arousal"]))
         coding = ContextCoding(names=names)
         t0 = time.perf_counter()
-        clips = load_corpus(
-            corpus, args.data, fps=float(run.data.get("fps", 30.0)), progress=progress
-        )
+        clips = _load_clips(corpus, args.data, run.data, progress)
         order = int(run.model.get("order", 6))
         prep = prepare_data(clips, coding, order, holdout=run.data.get("holdout", ["auto"]))
         rng = np.random.default_rng(seed)
@@ -287,6 +295,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="numpy (default on cpu) or torch (implied by --device cuda)",
     )
     p.add_argument("--fps", type=_positive_float, default=None, help="resample to this rate")
+    p.add_argument(
+        "--phases",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="a clip recorded at k times --fps gives k training clips, one per start frame "
+        "(default off)",
+    )
     p.add_argument(
         "--holdout",
         nargs="+",

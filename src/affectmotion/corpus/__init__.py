@@ -2,7 +2,7 @@
 
 from affectmotion.corpus.annotation import read_annotation
 from affectmotion.corpus.builtin import CORPORA, load_corpus
-from affectmotion.corpus.clip import ZONES, Clip, level_of, zone_centre, zone_of
+from affectmotion.corpus.clip import ZONES, Clip, level_of, phase_shifted, zone_centre, zone_of
 from affectmotion.corpus.manifest import load_manifest
 
 __all__ = [
@@ -12,6 +12,7 @@ __all__ = [
     "level_of",
     "load_corpus",
     "load_manifest",
+    "phase_shifted",
     "read_annotation",
     "zone_centre",
     "zone_of",

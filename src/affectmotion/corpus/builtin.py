@@ -43,7 +43,7 @@ def _bandai_files(root: Path, walk_only: bool) -> list[Path]:
     return files
 
 
-def _bandai_clip(path: Path, fps: float, table: dict[str, tuple[float, float]]) -> Clip:
+def _bandai_clip(path: Path, fps: float | None, table: dict[str, tuple[float, float]]) -> Clip:
     m = BANDAI_NAME.match(path.stem)
     if not m:
         raise DataNotFoundError(f"{path}: not a Bandai file name (dataset-N_content_style_take)")
@@ -62,13 +62,13 @@ def _bandai_clip(path: Path, fps: float, table: dict[str, tuple[float, float]]) 
     return Clip(motion, labels, path.stem, group=f"bandai-{m['ds']}-take{m['take']}")
 
 
-def _load_bandai(root: Path, fps: float, walk_only: bool, progress: bool) -> list[Clip]:
+def _load_bandai(root: Path, fps: float | None, walk_only: bool, progress: bool) -> list[Clip]:
     table = read_annotation()
     files = _bandai_files(root, walk_only)
     return [_bandai_clip(p, fps, table) for p in tqdm(files, "reading", disable=not progress)]
 
 
-def _load_moda_bvh(root: Path, fps: float, progress: bool) -> list[Clip]:
+def _load_moda_bvh(root: Path, fps: float | None, progress: bool) -> list[Clip]:
     folder = _require(root / "moda" / "bvh", "MoDa BVH clips")
     clips = []
     for p in tqdm(sorted(folder.glob("*.bvh")), "reading", disable=not progress):
@@ -94,7 +94,7 @@ def _faces_backwards(motion: PointMotion) -> bool:
     return float(np.mean(toes @ travel)) < 0.0
 
 
-def _load_moda_positions(root: Path, fps: float, progress: bool) -> list[Clip]:
+def _load_moda_positions(root: Path, fps: float | None, progress: bool) -> list[Clip]:
     folder = _require(root / "moda" / "positions", "MoDa position clips")
     skel = folder / "ECU3.skel"
     clips = []
@@ -118,7 +118,7 @@ def _load_moda_positions(root: Path, fps: float, progress: bool) -> list[Clip]:
     return clips
 
 
-CORPORA: dict[str, Callable[[Path, float, bool], list[Clip]]] = {
+CORPORA: dict[str, Callable[[Path, float | None, bool], list[Clip]]] = {
     "bandai-walk": lambda root, fps, pr: _load_bandai(root, fps, True, pr),
     "bandai-all": lambda root, fps, pr: _load_bandai(root, fps, False, pr),
     "moda-bvh": _load_moda_bvh,
@@ -129,13 +129,14 @@ CORPORA: dict[str, Callable[[Path, float, bool], list[Clip]]] = {
 def load_corpus(
     name: str,
     data_root: str | Path | None = None,
-    fps: float = 30.0,
+    fps: float | None = 30.0,
     labelled_only: bool = False,
     progress: bool = False,
 ) -> list[Clip]:
     """Load a built-in corpus by name, or a user corpus from a CSV manifest path.
 
-    Clips are resampled to ``fps``. ``labelled_only`` drops clips without valence and arousal.
+    Clips are resampled to ``fps`` (None: each at its recorded rate). ``labelled_only`` drops
+    clips without valence and arousal.
     """
     if name in CORPORA:
         clips = CORPORA[name](find_data_root(data_root), fps, progress)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 from affectmotion.mocap.positions import PointMotion
+from affectmotion.mocap.resample import integer_ratio, resample
 from affectmotion.mocap.skeleton import Motion
 
 LEVEL_CODES = {-1: "L", 0: "N", 1: "H"}
@@ -73,3 +75,20 @@ class Clip:
     @property
     def n_frames(self) -> int:
         return self.motion.n_frames
+
+
+def phase_shifted(clips: Sequence[Clip], fps: float) -> list[Clip]:
+    """Every clip at ``fps``; a clip recorded at k times that rate gives k clips, one per start
+    frame (``name``, ``name@1`` ... ``name@k-1``, labelled ``phase``, in the clip's group so a
+    held-out split keeps them together). Training data augmentation: MoDa's 120 fps takes give
+    four times the 30 fps windows."""
+    out: list[Clip] = []
+    for clip in clips:
+        k = integer_ratio(clip.motion, fps) or 1
+        group = clip.group or clip.name
+        for i in range(k):
+            name = clip.name if i == 0 else f"{clip.name}@{i}"
+            labels = {**clip.labels, "phase": float(i)} if k > 1 else dict(clip.labels)
+            motion = resample(clip.motion, fps, phase=i)
+            out.append(replace(clip, motion=motion, labels=labels, name=name, group=group))
+    return out

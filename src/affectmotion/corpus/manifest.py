@@ -33,7 +33,7 @@ def _number(text: str | None, manifest: Path, line: int, column: str) -> float |
     return value
 
 
-def load_manifest(path: str | Path, fps: float = 30.0, progress: bool = False) -> list[Clip]:
+def load_manifest(path: str | Path, fps: float | None = 30.0, progress: bool = False) -> list[Clip]:
     """Read every clip a manifest lists, resampled to ``fps``."""
     manifest = Path(path)
     try:

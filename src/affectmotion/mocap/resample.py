@@ -1,6 +1,7 @@
 """Resampling motions to a target frame rate, rotations as rotations (slerp, never Euler averaging).
 
-An integer ratio (120 -> 30 fps) keeps every k-th frame exactly; any other ratio interpolates
+An integer ratio (120 -> 30 fps) keeps every k-th frame exactly (from frame ``phase``, so the k
+phases of a fast recording give k different clips at the slow rate); any other ratio interpolates
 positions linearly and joint rotations by quaternion slerp, then writes them back as continuous
 Euler angles in each joint's own order.
 """
@@ -35,17 +36,31 @@ def _integer_step(fps_in: float, fps_out: float) -> int | None:
     return step if step >= 1 and abs(ratio - step) < 1e-6 else None
 
 
-def resample(motion: Motion | PointMotion, fps: float) -> Motion | PointMotion:
-    """Return the motion at ``fps`` (the same object if it is already there)."""
+def integer_ratio(motion: Motion | PointMotion, fps: float) -> int | None:
+    """k when the motion's rate is k times ``fps`` (k >= 1), else None."""
+    return _integer_step(motion.fps, fps)
+
+
+def resample(
+    motion: Motion | PointMotion, fps: float | None, phase: int = 0
+) -> Motion | PointMotion:
+    """Return the motion at ``fps`` (the same object if it is already there, or if ``fps`` is
+    None). ``phase`` (only for an integer ratio k, 0 <= phase < k) is the first frame kept."""
+    if fps is None:
+        return motion
     if not np.isfinite(fps) or fps <= 0:
         raise ConfigError(f"target fps must be positive, got {fps}")
+    step = _integer_step(motion.fps, fps)
+    if phase and (step is None or not 0 <= phase < step):
+        raise ConfigError(
+            f"phase {phase} needs an integer ratio of {motion.fps:g} to {fps:g} fps above it"
+        )
     if abs(motion.fps - fps) < 1e-9:
         return motion
-    step = _integer_step(motion.fps, fps)
     if isinstance(motion, PointMotion):
         pos = motion.positions
         if step is not None:
-            new = pos[::step].copy()
+            new = pos[phase::step].copy()
         else:
             t = _sample_times(motion.n_frames, motion.fps, fps)
             i0 = np.minimum(np.floor(t).astype(int), motion.n_frames - 1)
@@ -55,7 +70,7 @@ def resample(motion: Motion | PointMotion, fps: float) -> Motion | PointMotion:
         return PointMotion(list(motion.names), motion.parents, new, fps, motion.name, motion.source)
     if step is not None:
         return Motion(
-            motion.skeleton, motion.values[::step].copy(), fps, motion.name, motion.source
+            motion.skeleton, motion.values[phase::step].copy(), fps, motion.name, motion.source
         )
     return _resample_bvh(motion, fps)
 

@@ -92,7 +92,7 @@ class TrainConfig:
 
 
 MODEL_KEYS = ("n_hidden", "n_factors", "order", "learn_R", "n_features")
-DATA_KEYS = ("fps", "holdout", "context", "seeds_per_zone")
+DATA_KEYS = ("fps", "holdout", "context", "seeds_per_zone", "phases")
 
 
 @dataclass
