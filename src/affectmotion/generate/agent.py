@@ -220,7 +220,8 @@ class PoseDecoder:
         raw[:, self.rep.keep_] = rows * self.std + self.mean
         rot = np.broadcast_to(self.rest_rotations, (B, sk.n_joints, 3, 3)).copy()
         n_rot = 3 * len(self.rot_joints)
-        rot[:, self.rot_joints] = expmap_to_matrices(raw[:, 7 : 7 + n_rot].reshape(B, -1, 3))
+        local = expmap_to_matrices(raw[:, 7 : 7 + n_rot].reshape(B, -1, 3))
+        rot[:, self.rot_joints] = self.rep.ref_rotations_ @ local  # exp maps are relative
         r_world = yaw_matrices(psi) @ expmap_to_matrices(raw[:, 4:7])
         rot[:, self.mover] = self.anc_rot.T @ r_world
         x_world = np.stack([gx, raw[:, 3], gz], axis=1)

@@ -158,6 +158,21 @@ class Representation:
         held += [c for j in range(sk.n_joints) if j != mover for c in sk.position_columns(j)]
         self.held_cols_ = sorted(held)
         self.held_values_ = motions[0].values[0, self.held_cols_].copy()
+        # Each joint's exp map is taken relative to its mean rotation over the corpus. A joint
+        # that rests near a half-turn (Bandai's upper legs: about 180 degrees about Z) would
+        # otherwise sit on the exp map's |theta| = pi shell, where takes that start on either
+        # side of it give two modes and a huge std (2.2 rad) to one dimension.
+        local = sk.local_rotations(stacked)[:, self.rot_joints_]
+        self.ref_rotations_ = (
+            np.stack(
+                [
+                    Rotation.from_matrix(local[:, k]).mean().as_matrix()
+                    for k in range(local.shape[1])
+                ]
+            )
+            if self.rot_joints_
+            else np.zeros((0, 3, 3))
+        )
 
     # -- names ---------------------------------------------------------------------------------
     def _raw_names(self) -> list[str]:
@@ -182,7 +197,7 @@ class Representation:
         tilt = matrices_to_expmap(np.swapaxes(yaw_matrices(psi), 1, 2) @ r_root)
         root_pos = pos[:, self.mover_]
         deltas = ground_deltas(psi, root_pos[:, [0, 2]])
-        local = rot_local[:, self.rot_joints_]
+        local = np.swapaxes(self.ref_rotations_, 1, 2) @ rot_local[:, self.rot_joints_]
         expmaps = matrices_to_expmap(local).reshape(m.n_frames, -1)
         return np.concatenate([deltas, root_pos[:, 1:2], tilt, expmaps], axis=1)
 
@@ -269,7 +284,7 @@ class Representation:
         x_local = (x_world - anc_pos) @ anc_rot  # anc_rot.T @ (x - p) per row
         values[:, sk.position_columns(self.mover_)] = x_local
         self._write_euler(values, sk, self.mover_, r_local)
-        local = expmap_to_matrices(raw[:, 7 : 7 + n_rot].reshape(n, -1, 3))
+        local = self.ref_rotations_ @ expmap_to_matrices(raw[:, 7 : 7 + n_rot].reshape(n, -1, 3))
         # one batched conversion per rotation order
         by_order: dict[str, list[int]] = {}
         for k, j in enumerate(self.rot_joints_):
@@ -298,6 +313,7 @@ class Representation:
         }
         if self.kind_ == "bvh":
             arrays["held_values"] = self.held_values_
+            arrays["ref_rotations"] = self.ref_rotations_
         meta: dict = {
             "version": STATE_VERSION,
             "kind": self.kind_,
@@ -339,6 +355,11 @@ class Representation:
             rep.rot_joints_ = [int(j) for j in meta["rot_joints"]]
             rep.held_cols_ = [int(c) for c in meta["held_cols"]]
             rep.held_values_ = np.asarray(arrays["held_values"], dtype=np.float64)
+            # absent in states written before reference rotations: plain exp maps
+            rep.ref_rotations_ = np.asarray(
+                arrays.get("ref_rotations", np.tile(np.eye(3), (len(rep.rot_joints_), 1, 1))),
+                dtype=np.float64,
+            )
         rep.keep_ = np.asarray(arrays["keep"]).astype(bool)
         rep.constants_ = np.asarray(arrays["constants"], dtype=np.float64)
         rep.mean_ = np.asarray(arrays["mean"], dtype=np.float64)
