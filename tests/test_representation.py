@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from affectmotion.errors import ConfigError
 from affectmotion.mocap.positions import PointMotion
@@ -310,6 +311,29 @@ def test_state_roundtrip_is_json_and_equivalent(bandai_rep, moda_csv, bandai_wal
         pa = a.positions if isinstance(a, PointMotion) else a.positions(True)
         pb = b.positions if isinstance(b, PointMotion) else b.positions(True)
         np.testing.assert_allclose(pa, pb, atol=1e-9)
+
+
+def test_joint_expmaps_are_relative_to_the_mean_rotation(bandai_rep, bandai_walk):
+    # Bandai's upper legs rest near a half-turn about Z: as plain exp maps their takes fall on
+    # either side of the |theta| = pi shell (two modes, std 2.2 rad); relative to the mean
+    # rotation every joint's exp map stays small and unimodal
+    names = bandai_rep.dim_names_
+    std = dict(zip(names, bandai_rep.std_, strict=True))
+    mean = dict(zip(names, bandai_rep.mean_, strict=True))
+    legs = [n for n in names if n.startswith("UpperLeg_") and ".expmap." in n]
+    assert len(legs) == 6
+    assert max(std[n] for n in names if ".expmap." in n) < 0.7
+    assert max(abs(mean[n]) for n in names if ".expmap." in n) < 0.3
+    k = bandai_rep.rot_joints_.index(bandai_rep.skeleton_.names.index("UpperLeg_L"))
+    angle = np.degrees(Rotation.from_matrix(bandai_rep.ref_rotations_[k]).magnitude())
+    assert angle > 150  # the reference really is near the half-turn
+    # a state written before reference rotations loads as plain exp maps
+    arrays, meta = bandai_rep.to_state()
+    del arrays["ref_rotations"]
+    old = Representation.from_state(arrays, meta)
+    np.testing.assert_array_equal(
+        old.ref_rotations_, np.tile(np.eye(3), (len(old.rot_joints_), 1, 1))
+    )
 
 
 def test_user_errors(bandai_rep, bandai_walk, moda_bvh, moda_csv):
