@@ -158,3 +158,17 @@ def test_without_model_the_packaged_one_is_used_or_the_error_says_what_to_do(
     else:  # a pretrained model is installed: it generates
         assert run("--valence", 0, "--arousal", 0, "--frames", 5, "--out", tmp_path / "x") == 0
         assert read_bvh(tmp_path / "x.bvh").n_frames == 5
+
+
+def test_a_shipped_model_is_chosen_by_name(tmp_path, monkeypatch) -> None:
+    # the paper's own actor: the MoDa position model writes the MoDa CSV layout (34 points)
+    common = ("--valence", 1, "--arousal", 1, "--frames", 12, "--seed", 1)
+    assert run("--model", "moda-positions", *common, "--out", tmp_path / "m.csv") == 0
+    pos = np.loadtxt(tmp_path / "m.csv", delimiter=",")
+    assert pos.shape == (12, 34 * 3) and np.all(np.isfinite(pos))
+    assert run("--model", "bandai-walk", *common, "--out", tmp_path / "b.bvh") == 0
+    assert read_bvh(tmp_path / "b.bvh").n_frames == 12
+    # a file of that name in the working directory is a path, not the shipped model
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bandai-walk").write_text("not a checkpoint")
+    assert run("--model", "bandai-walk", *common, "--out", tmp_path / "c.bvh") == 2

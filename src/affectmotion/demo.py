@@ -15,7 +15,7 @@ from affectmotion.atomic import atomic_write_text
 from affectmotion.corpus.clip import ZONES, zone_centre
 from affectmotion.generate import constant, generate, generation_motions, transition, write_motion
 from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
-from affectmotion.pretrained import default_model_path
+from affectmotion.pretrained import resolve_model
 from affectmotion.render import RenderClip, render_clips, render_strip
 
 # The transitions of the paper's Fig. 5 (from zone, to zone).
@@ -62,7 +62,7 @@ def run_demo(
     out = Path(out_dir)
     for sub in ("zones", "transitions", "exaggeration"):
         (out / sub).mkdir(parents=True, exist_ok=True)
-    ckpt = load_checkpoint(model if model is not None else default_model_path())
+    ckpt = load_checkpoint(resolve_model(model))
     res = DemoResult(out)
     rng = np.random.default_rng(seed)
     sections: list[tuple[str, str, list[tuple[str, Path]]]] = []

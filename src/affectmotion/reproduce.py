@@ -27,7 +27,7 @@ from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.generate import constant, generate, generation_motions, transition, write_motion
 from affectmotion.generate.quality import walking_speed
 from affectmotion.model.checkpoint import load_checkpoint
-from affectmotion.pretrained import default_model_path
+from affectmotion.pretrained import resolve_model
 from affectmotion.render import RenderClip, render_clips, render_strip
 from affectmotion.study import stats
 
@@ -82,7 +82,7 @@ def reproduce_paper(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    model_path = Path(model) if model is not None else default_model_path()
+    model_path = resolve_model(model)
     ckpt = load_checkpoint(model_path)
     fps = ckpt.representation.fps_
     frames = round(seconds * fps)

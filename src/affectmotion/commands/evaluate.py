@@ -258,10 +258,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError("give either --model M or --files FILE... (not both)")
     if args.files:
         return cmd_files(args)
-    if not args.model:
-        from affectmotion.pretrained import default_model_path
+    from affectmotion.pretrained import resolve_model
 
-        args.model = str(default_model_path())  # a clear error when none is installed
+    args.model = str(resolve_model(args.model))  # a clear error when none is installed
     return cmd_model(args)
 
 

@@ -67,11 +67,9 @@ def _extra_context(items: list[str] | None) -> dict[str, float]:
 
 
 def _model_path(args: argparse.Namespace) -> Path:
-    if args.model:
-        return Path(args.model)
-    from affectmotion.pretrained import default_model_path
+    from affectmotion.pretrained import resolve_model
 
-    return default_model_path()
+    return resolve_model(args.model)
 
 
 def build_schedule(args: argparse.Namespace, names: tuple[str, ...], fps: float) -> tuple:
@@ -200,7 +198,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "position CSV or the raw model rows (NPY).",
     )
     p.add_argument(
-        "--model", metavar="M", help="checkpoint (default: the packaged pretrained model)"
+        "--model",
+        metavar="M",
+        help="checkpoint, or a shipped model's name: bandai-walk (default), moda-positions",
     )
     p.add_argument("--valence", type=_number, help="valence of the (first) state")
     p.add_argument("--arousal", type=_number, help="arousal of the (first) state")

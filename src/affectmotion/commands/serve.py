@@ -49,14 +49,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def model_path(arg: str | None) -> Path:
     """The checkpoint to serve: ``--model`` or the pretrained default (clear error if absent)."""
-    if arg:
-        path = Path(arg)
-        if not path.is_file():
-            raise CheckpointError(f"{path}: no such checkpoint file (--model)")
-        return path
-    from affectmotion.pretrained import default_model_path
+    from affectmotion.pretrained import resolve_model
 
-    return default_model_path()
+    path = resolve_model(arg)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file (--model)")
+    return path
 
 
 def run(args: argparse.Namespace) -> int:

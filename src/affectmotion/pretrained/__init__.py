@@ -32,3 +32,14 @@ def model_path(name: str = DEFAULT) -> Path:
 def default_model_path() -> Path:
     """The checkpoint that ``generate``, ``serve`` and ``evaluate`` use without ``--model``."""
     return model_path(DEFAULT)
+
+
+def resolve_model(arg: str | Path | None) -> Path:
+    """A ``--model`` argument as a checkpoint path: None for the default, the name of a shipped
+    model (``bandai-walk``, ``moda-positions``) when no file of that name exists, else a path."""
+    if arg is None or str(arg) == "":
+        return default_model_path()
+    path = Path(arg)
+    if str(arg) in MODELS and not path.exists():
+        return model_path(str(arg))
+    return path
