@@ -13,7 +13,8 @@
 4. Quality on bandai-walk's held-out clips: one-step error and a 300-frame free run from the
    same seed for the FCRBM (paper settings, and without noise on the past), the
    context-in-the-biases CRBM, a least-squares linear AR model of the same order, and
-   repeat-last-frame. Every number is printed, whichever way it falls.
+   repeat-last-frame. Every number is printed, whichever way it falls. ``--model CKPT`` scores
+   a trained checkpoint instead (its representation and held-out clips), next to the baselines.
 
 Timings on a shared machine are noisy: each figure is the best of ``--repeats`` runs.
 """
@@ -331,12 +332,21 @@ def scaling(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
 
 
 def quality(
-    prep, epochs: int, out: dict, save: Path | None, noises: list[float], crbm: bool
+    prep,
+    epochs: int,
+    out: dict,
+    save: Path | None,
+    noises: list[float],
+    crbm: bool,
+    trained: dict | None = None,
 ) -> None:
+    """``trained``: name -> an already trained model, scored beside those trained here."""
     tr, held = prep.train, prep.heldout
+    trains = bool(noises) or crbm
     print(
         f"\n== quality on bandai-walk held-out clips ({len(prep.heldout_clips)} clips, "
-        f"{held.n_frames} frames); models trained {epochs} epochs on {tr.n_frames} frames"
+        f"{held.n_frames} frames)"
+        + (f"; models trained {epochs} epochs on {tr.n_frames} frames" if trains else "")
     )
     D, L = tr.n_visible, tr.coding.n_dims
     idx = held.valid
@@ -353,14 +363,18 @@ def quality(
         variants[label] = ("fcrbm", replace(base, past_noise_std=std))
     if crbm:
         variants["crbm_paper"] = ("crbm", base)
+    variants.update({name: ("trained", None) for name in trained or {}})
     for name, (kind, cfg) in variants.items():
         rng = np.random.default_rng(0)
-        if kind == "fcrbm":
-            model = FCRBM.init(FCRBMConfig(D, L, H, F, N), rng)
-        else:
-            model = CRBM.init(CRBMConfig(D, L, H, N), rng)
         t = time.perf_counter()
-        Trainer(model, tr, cfg, rng, progress=True).run()
+        if kind == "trained":
+            model = trained[name]
+        else:
+            if kind == "fcrbm":
+                model = FCRBM.init(FCRBMConfig(D, L, H, F, N), rng)
+            else:
+                model = CRBM.init(CRBMConfig(D, L, H, N), rng)
+            Trainer(model, tr, cfg, rng, progress=True).run()
         secs = time.perf_counter() - t
         r = {
             "train_seconds": secs,
@@ -371,7 +385,7 @@ def quality(
         }
         r.update(free_run_report(model, held, 300, np.random.default_rng(2)))
         res[name] = r
-        if save is not None:
+        if save is not None and kind != "trained":
             from affectmotion.model.checkpoint import Checkpoint, save_checkpoint
 
             save_checkpoint(
@@ -421,6 +435,11 @@ def main() -> int:
         help="train one FCRBM per noise std on the past (1 = the paper's)",
     )
     ap.add_argument("--no-crbm", action="store_true", help="skip the CRBM baseline")
+    ap.add_argument(
+        "--model",
+        default=None,
+        help="score this trained checkpoint on its held-out clips (quality only, trains nothing)",
+    )
     args = ap.parse_args()
     global CLOCK
     if args.wall:
@@ -439,7 +458,24 @@ def main() -> int:
     }
     t0 = time.perf_counter()
     clips = load_corpus("bandai-walk", args.data, progress=True)
-    prep = prepare_data(clips, ContextCoding(), N, holdout=["auto"])
+    trained = None
+    if args.model:
+        # the checkpoint's own representation and held-out clips; no models trained here
+        from affectmotion.model.checkpoint import load_checkpoint
+
+        ckpt = load_checkpoint(args.model)
+        trained = {f"checkpoint ({len(ckpt.history)} ep)": ckpt.model}
+        prep = prepare_data(
+            clips,
+            ckpt.context,
+            ckpt.model.order,
+            holdout=list(ckpt.meta.get("heldout_clips") or ["auto"]),
+            representation=ckpt.representation,
+        )
+        args.skip = [*args.skip, "throughput", "memory", "scaling"]
+        args.past_noise, args.no_crbm = [], True
+    else:
+        prep = prepare_data(clips, ContextCoding(), N, holdout=["auto"])
     D = prep.train.n_visible
     print(
         f"bandai-walk: D={D}, {prep.train.n_frames} training frames, "
@@ -455,7 +491,7 @@ def main() -> int:
         save = Path(args.save_models) if args.save_models else None
         if save:
             save.mkdir(parents=True, exist_ok=True)
-        quality(prep, args.quality_epochs, out, save, args.past_noise, not args.no_crbm)
+        quality(prep, args.quality_epochs, out, save, args.past_noise, not args.no_crbm, trained)
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2))
     return 0
