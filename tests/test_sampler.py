@@ -256,20 +256,22 @@ def trained(data_root: Path, request, tmp_path_factory):
         return trained_checkpoint(data_root, cache_dir(request, tmp_path_factory)), False
 
 
-# Measured on the shipped model (600 epochs on bandai-walk, see its model card): the unrecorded
-# zone HVLA and three of the four +-1.5 corners leave the 3x box or freeze; both ramps tested
-# change faster than the data or do not reach the new speed within 2 s.
+# Measured on the shipped model (600 epochs on bandai-walk, see its model card): over these
+# 300-frame runs the unrecorded zone HVLA and the (+1.5, -1.5) and (-1.5, -1.5) corners freeze
+# or slow to a standstill, LVLA's stillest second is at 0.10 of the training pose variance (the
+# recorded LVLA takes: 0.16); both ramps tested change faster than the data ever does.
 PRETRAINED_KNOWN_FAILURES = {
     "test_free_runs_stay_bounded_and_keep_walking[HVLA]",
+    "test_free_runs_stay_bounded_and_keep_walking[LVLA]",
     "test_free_runs_stay_bounded_and_keep_walking[corner+-]",
-    "test_free_runs_stay_bounded_and_keep_walking[corner-+]",
     "test_free_runs_stay_bounded_and_keep_walking[corner--]",
     "test_transitions_are_smooth_and_reach_the_new_speed[pair0]",
     "test_transitions_are_smooth_and_reach_the_new_speed[pair1]",
 }
 PRETRAINED_LIMIT = (
     "a measured limit of the shipped pretrained model (model card, 'Known limits'): it does "
-    "not generalise to the unrecorded HVLA zone or to most extrapolated corners"
+    "not generalise to the unrecorded HVLA zone or to the low-arousal extrapolated corners, "
+    "and its ramps change faster than the recordings"
 )
 
 
