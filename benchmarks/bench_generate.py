@@ -254,6 +254,7 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
     fps = float(ckpt.representation.fps_)
     hold, ramp, after = round(5 * fps), round(2 * fps), round(10 * fps)
     pairs = [("LVLA", "HVHA"), ("HVHA", "LVLA"), ("NVLA", "NVHA"), ("NVHA", "NVLA")]
+    pairs += [("HVHA", "HVLA"), ("HVHA", "LVHA"), ("HVNA", "LVNA")]  # the rest of Fig. 5
     print(
         f"transitions: hold 5 s, ramp 2 s, then 10 s; per-frame change limit {ref.max_change:.2f}"
     )
@@ -283,10 +284,14 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
                 break
         ok = change.max() <= ref.max_change and reached is not None and reached <= 2.0
         ok_all &= ok
+        # the 10 s after the ramp: does the new state keep walking and moving?
+        after_ramp = Q.stability(m.slice(end, m.n_frames), ref)
         print(
             f"  {a} -> {b}: {'ok  ' if ok else 'FAIL'} largest change during the ramp "
             f"{change.max():.2f}; target speed band {lo:.0f}-{hi:.0f}/s reached "
             + (f"{reached:.1f} s after the ramp" if reached is not None else "never")
+            + f"; afterwards stillest second {after_ramp.min_variance:.2f} x training variance"
+            + ("" if after_ramp.moving else " (freezes)")
         )
     return ok_all
 
