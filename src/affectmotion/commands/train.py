@@ -40,6 +40,7 @@ _OVERRIDES = {
     "batch_size": ("train", "batch_size"),
     "balance": ("train", "balance"),
     "past_noise": ("train", "past_noise_std"),
+    "still_past": ("train", "still_past"),
     "checkpoint_every": ("train", "checkpoint_every"),
     "eval_every": ("train", "eval_every"),
     "fps": ("data", "fps"),
@@ -281,6 +282,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=_non_negative_float,
         default=None,
         help="std of the noise added to the past in training (paper: 1)",
+    )
+    p.add_argument(
+        "--still-past",
+        dest="still_past",
+        type=_non_negative_float,
+        default=None,
+        help="fraction of training windows given a still past (beyond the paper; default 0)",
     )
     p.add_argument("--checkpoint-every", dest="checkpoint_every", type=_non_negative_int)
     p.add_argument("--eval-every", dest="eval_every", type=_non_negative_int)

@@ -60,6 +60,10 @@ class TrainConfig:
     momentum: float = 0.9
     momentum_epochs: int = 5  # epochs at initial_momentum
     past_noise_std: float = 1.0
+    # beyond the paper: this fraction of each batch's windows get a still past (N copies of
+    # their most recent frame, before the noise), so that a pose that stops is followed by
+    # motion in the data the model sees, not by itself (0: the paper's training)
+    still_past: float = 0.0
     balance: bool = True  # every zone contributes equally to an epoch
     checkpoint_every: int = 10  # epochs (0: only at the end)
     checkpoint_every_batches: int = 0  # also mid-epoch (0: never)
@@ -70,6 +74,11 @@ class TrainConfig:
     divergence_factor: float = 20.0  # epoch error above this times the best so far -> stop
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.still_past <= 1.0 or self.past_noise_std < 0:
+            raise ConfigError(
+                f"bad training settings: still_past={self.still_past} (0 to 1), "
+                f"past_noise_std={self.past_noise_std} (>= 0)"
+            )
         if self.epochs < 0 or self.batch_size < 1 or self.cd_steps < 1:
             raise ConfigError(
                 f"bad training settings: epochs={self.epochs}, batch_size={self.batch_size}, "
@@ -302,6 +311,24 @@ class TrainResult:
     checkpoint: Path | None
 
 
+def training_past(
+    past: np.ndarray, cfg: TrainConfig, n_visible: int, rng: np.random.Generator
+) -> np.ndarray:
+    """A batch's flattened past ``(B, N*D)`` as training sees it (in place): ``still_past`` of
+    the windows made still (N copies of their last frame), then the noise on the past. Draws
+    nothing for a setting that is off, so the paper's runs keep their random stream."""
+    if cfg.still_past:
+        still = rng.random(len(past)) < cfg.still_past
+        n = past.shape[1] // n_visible
+        past[still] = np.tile(past[still, -n_visible:], n)
+    if cfg.past_noise_std:
+        noise = rng.standard_normal(past.shape, dtype=np.float32)
+        if cfg.past_noise_std != 1.0:
+            noise *= np.float32(cfg.past_noise_std)
+        past += noise
+    return past
+
+
 def one_step_error(
     model: Any,
     data: TrainingSet,
@@ -512,11 +539,7 @@ class Trainer:
                 while self.batch < n_batches:
                     idx = self.order[self.batch * B : (self.batch + 1) * B]
                     v, p, z = data.batch(idx)
-                    if cfg.past_noise_std:
-                        noise = self.rng.standard_normal(p.shape, dtype=np.float32)
-                        if cfg.past_noise_std != 1.0:
-                            noise *= np.float32(cfg.past_noise_std)
-                        p += noise
+                    p = training_past(p, cfg, data.n_visible, self.rng)
                     with np.errstate(over="ignore", invalid="ignore"):  # the guard checks
                         res = self.model.cd_statistics(
                             xp.asarray(v), xp.asarray(p), xp.asarray(z), self.rng, cfg.cd_steps
