@@ -26,6 +26,7 @@ from affectmotion.model.train import (
     load_config,
     one_step_error,
     repeat_last_error,
+    training_context,
     training_past,
 )
 
@@ -139,6 +140,14 @@ def test_training_past_adds_noise_and_still_windows() -> None:
     np.testing.assert_array_equal(out[~still], past[~still])
     with pytest.raises(ConfigError, match="still_past"):
         TrainConfig(still_past=1.5)
+    # context noise: per window and per context value, off by default
+    z = np.tile(np.float32([[1.0, 3.0]]), (B, 1))
+    assert training_context(z, TrainConfig(), np.random.default_rng(3)) is z
+    jittered = training_context(z, TrainConfig(context_noise_std=0.3), np.random.default_rng(3))
+    assert np.allclose((jittered - z).std(axis=0), 0.3, atol=0.02)
+    assert abs(float(np.corrcoef((jittered - z).T)[0, 1])) < 0.1
+    with pytest.raises(ConfigError, match="context_noise_std"):
+        TrainConfig(context_noise_std=-1.0)
 
 
 def test_update_follows_the_reference_rule_with_learning_rate_groups_and_momentum() -> None:

@@ -41,6 +41,7 @@ _OVERRIDES = {
     "balance": ("train", "balance"),
     "past_noise": ("train", "past_noise_std"),
     "still_past": ("train", "still_past"),
+    "context_noise": ("train", "context_noise_std"),
     "checkpoint_every": ("train", "checkpoint_every"),
     "eval_every": ("train", "eval_every"),
     "fps": ("data", "fps"),
@@ -289,6 +290,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=_non_negative_float,
         default=None,
         help="fraction of training windows given a still past (beyond the paper; default 0)",
+    )
+    p.add_argument(
+        "--context-noise",
+        dest="context_noise",
+        type=_non_negative_float,
+        default=None,
+        help="std of the noise added to each window's context in training (beyond the paper; "
+        "default 0)",
     )
     p.add_argument("--checkpoint-every", dest="checkpoint_every", type=_non_negative_int)
     p.add_argument("--eval-every", dest="eval_every", type=_non_negative_int)

@@ -64,6 +64,9 @@ class TrainConfig:
     # their most recent frame, before the noise), so that a pose that stops is followed by
     # motion in the data the model sees, not by itself (0: the paper's training)
     still_past: float = 0.0
+    # beyond the paper: Gaussian noise of this std added to each window's context (in affect
+    # units), so the model also learns the states between the recorded levels (0: the paper's)
+    context_noise_std: float = 0.0
     balance: bool = True  # every zone contributes equally to an epoch
     checkpoint_every: int = 10  # epochs (0: only at the end)
     checkpoint_every_batches: int = 0  # also mid-epoch (0: never)
@@ -74,10 +77,12 @@ class TrainConfig:
     divergence_factor: float = 20.0  # epoch error above this times the best so far -> stop
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.still_past <= 1.0 or self.past_noise_std < 0:
+        noise = min(self.past_noise_std, self.context_noise_std)
+        if not 0.0 <= self.still_past <= 1.0 or noise < 0:
             raise ConfigError(
                 f"bad training settings: still_past={self.still_past} (0 to 1), "
-                f"past_noise_std={self.past_noise_std} (>= 0)"
+                f"past_noise_std={self.past_noise_std}, context_noise_std="
+                f"{self.context_noise_std} (>= 0)"
             )
         if self.epochs < 0 or self.batch_size < 1 or self.cd_steps < 1:
             raise ConfigError(
@@ -329,6 +334,15 @@ def training_past(
     return past
 
 
+def training_context(z: np.ndarray, cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
+    """A batch's contexts ``(B, L)`` as training sees them: ``context_noise_std`` of Gaussian
+    noise on each window's values (nothing drawn when it is 0)."""
+    if not cfg.context_noise_std:
+        return z
+    noise = rng.standard_normal(z.shape, dtype=np.float32)
+    return z + np.float32(cfg.context_noise_std) * noise
+
+
 def one_step_error(
     model: Any,
     data: TrainingSet,
@@ -540,6 +554,7 @@ class Trainer:
                     idx = self.order[self.batch * B : (self.batch + 1) * B]
                     v, p, z = data.batch(idx)
                     p = training_past(p, cfg, data.n_visible, self.rng)
+                    z = training_context(z, cfg, self.rng)
                     with np.errstate(over="ignore", invalid="ignore"):  # the guard checks
                         res = self.model.cd_statistics(
                             xp.asarray(v), xp.asarray(p), xp.asarray(z), self.rng, cfg.cd_steps
