@@ -122,24 +122,14 @@ def tiny_setup(seed: int = 0):
     return data, model
 
 
-def test_training_past_adds_noise_and_still_windows() -> None:
+def test_training_past_and_context_noise() -> None:
     D, N, B = 3, 4, 2000
     past = np.random.default_rng(0).standard_normal((B, N * D)).astype(np.float32)
-    # the paper's setting: unit noise on the past, the same draws as before still_past existed
+    # the paper's setting: unit noise on the past
     rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(1)
-    noisy = training_past(past.copy(), TrainConfig(), D, rng_a)
+    noisy = training_past(past.copy(), TrainConfig(), rng_a)
     np.testing.assert_array_equal(noisy, past + rng_b.standard_normal(past.shape, np.float32))
     assert abs(float((noisy - past).std()) - 1.0) < 0.01
-    # still windows: every frame of the window is its last frame (no noise here)
-    cfg = TrainConfig(past_noise_std=0.0, still_past=0.25)
-    out = training_past(past.copy(), cfg, D, np.random.default_rng(2))
-    frames = out.reshape(B, N, D)
-    still = np.all(frames == frames[:, -1:], axis=(1, 2))
-    assert 0.2 < still.mean() < 0.3
-    np.testing.assert_array_equal(frames[:, -1], past.reshape(B, N, D)[:, -1])
-    np.testing.assert_array_equal(out[~still], past[~still])
-    with pytest.raises(ConfigError, match="still_past"):
-        TrainConfig(still_past=1.5)
     # context noise: per window and per context value, off by default
     z = np.tile(np.float32([[1.0, 3.0]]), (B, 1))
     assert training_context(z, TrainConfig(), np.random.default_rng(3)) is z

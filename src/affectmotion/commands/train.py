@@ -40,7 +40,6 @@ _OVERRIDES = {
     "batch_size": ("train", "batch_size"),
     "balance": ("train", "balance"),
     "past_noise": ("train", "past_noise_std"),
-    "still_past": ("train", "still_past"),
     "context_noise": ("train", "context_noise_std"),
     "chain_start": ("train", "chain_start"),
     "checkpoint_every": ("train", "checkpoint_every"),
@@ -284,13 +283,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=_non_negative_float,
         default=None,
         help="std of the noise added to the past in training (paper: 1)",
-    )
-    p.add_argument(
-        "--still-past",
-        dest="still_past",
-        type=_non_negative_float,
-        default=None,
-        help="fraction of training windows given a still past (beyond the paper; default 0)",
     )
     p.add_argument(
         "--context-noise",

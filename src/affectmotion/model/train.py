@@ -60,10 +60,6 @@ class TrainConfig:
     momentum: float = 0.9
     momentum_epochs: int = 5  # epochs at initial_momentum
     past_noise_std: float = 1.0
-    # beyond the paper: this fraction of each batch's windows get a still past (N copies of
-    # their most recent frame, before the noise), so that a pose that stops is followed by
-    # motion in the data the model sees, not by itself (0: the paper's training)
-    still_past: float = 0.0
     # beyond the paper: Gaussian noise of this std added to each window's context (in affect
     # units), so the model also learns the states between the recorded levels (0: the paper's)
     context_noise_std: float = 0.0
@@ -83,12 +79,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.chain_start not in ("data", "previous"):
             raise ConfigError(f"chain_start must be 'data' or 'previous', not {self.chain_start!r}")
-        noise = min(self.past_noise_std, self.context_noise_std)
-        if not 0.0 <= self.still_past <= 1.0 or noise < 0:
+        if min(self.past_noise_std, self.context_noise_std) < 0:
             raise ConfigError(
-                f"bad training settings: still_past={self.still_past} (0 to 1), "
-                f"past_noise_std={self.past_noise_std}, context_noise_std="
-                f"{self.context_noise_std} (>= 0)"
+                f"bad training settings: past_noise_std={self.past_noise_std}, "
+                f"context_noise_std={self.context_noise_std} (both >= 0)"
             )
         if self.epochs < 0 or self.batch_size < 1 or self.cd_steps < 1:
             raise ConfigError(
@@ -322,16 +316,9 @@ class TrainResult:
     checkpoint: Path | None
 
 
-def training_past(
-    past: np.ndarray, cfg: TrainConfig, n_visible: int, rng: np.random.Generator
-) -> np.ndarray:
-    """A batch's flattened past ``(B, N*D)`` as training sees it (in place): ``still_past`` of
-    the windows made still (N copies of their last frame), then the noise on the past. Draws
-    nothing for a setting that is off, so the paper's runs keep their random stream."""
-    if cfg.still_past:
-        still = rng.random(len(past)) < cfg.still_past
-        n = past.shape[1] // n_visible
-        past[still] = np.tile(past[still, -n_visible:], n)
+def training_past(past: np.ndarray, cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
+    """A batch's flattened past ``(B, N*D)`` as training sees it (in place): the noise on the
+    past (nothing drawn when it is 0)."""
     if cfg.past_noise_std:
         noise = rng.standard_normal(past.shape, dtype=np.float32)
         if cfg.past_noise_std != 1.0:
@@ -559,7 +546,7 @@ class Trainer:
                 while self.batch < n_batches:
                     idx = self.order[self.batch * B : (self.batch + 1) * B]
                     v, p, z = data.batch(idx)
-                    p = training_past(p, cfg, data.n_visible, self.rng)
+                    p = training_past(p, cfg, self.rng)
                     z = training_context(z, cfg, self.rng)
                     with np.errstate(over="ignore", invalid="ignore"):  # the guard checks
                         start = p[:, -data.n_visible :] if cfg.chain_start == "previous" else None
