@@ -200,29 +200,6 @@ def test_cd_chain_starts_from_sampled_hiddens_and_uses_mean_field_visibles() -> 
     assert res.recon_error == pytest.approx(float(((b["v"] - res.v_neg) ** 2).mean()))
 
 
-def test_cd_chain_can_start_from_the_previous_frame() -> None:
-    m, b = tiny()
-    c = m.condition(b["p"], b["z"])
-    prev = b["p"][:, -m.n_visible :]
-    u = np.random.default_rng(5).random((2, 4, 4), dtype=np.float32)
-    res = m.cd_statistics(b["v"], b["p"], b["z"], np.random.default_rng(5), k=2, start=prev)
-    # the chain: hiddens sampled given the previous frame, then mean-field visibles
-    h = (m.hidden_probs(prev, c) > u[0]).astype(float)
-    v1 = m.visible_mean(h, c)
-    h = (m.hidden_probs(v1, c) > u[1]).astype(float)
-    np.testing.assert_allclose(res.v_neg, m.visible_mean(h, c))
-    # the positive phase is still the data's: the statistics are positive minus negative
-    pos = m.phase_statistics(b["v"], m.hidden_probs(b["v"], c), b["p"], b["z"])
-    neg = m.phase_statistics(res.v_neg, res.h_neg, b["p"], b["z"])
-    for name in m.params:
-        np.testing.assert_allclose(res.stats[name], pos[name] - neg[name], atol=1e-12)
-    # starting at the data is the paper's CD
-    same = m.cd_statistics(b["v"], b["p"], b["z"], np.random.default_rng(5), k=2, start=b["v"])
-    paper = m.cd_statistics(b["v"], b["p"], b["z"], np.random.default_rng(5), k=2)
-    for name in m.params:
-        np.testing.assert_array_equal(same.stats[name], paper.stats[name])
-
-
 def test_cd_is_repeatable_with_the_same_generator_state() -> None:
     cfg = FCRBMConfig(n_visible=6, n_context=2, n_hidden=20, n_factors=10, order=3)
     m = FCRBM.init(cfg, np.random.default_rng(0))

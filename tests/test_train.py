@@ -138,8 +138,6 @@ def test_training_past_and_context_noise() -> None:
     assert abs(float(np.corrcoef((jittered - z).T)[0, 1])) < 0.1
     with pytest.raises(ConfigError, match="context_noise_std"):
         TrainConfig(context_noise_std=-1.0)
-    with pytest.raises(ConfigError, match="chain_start"):
-        TrainConfig(chain_start="middle")
 
 
 def test_update_follows_the_reference_rule_with_learning_rate_groups_and_momentum() -> None:

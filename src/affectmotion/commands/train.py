@@ -41,7 +41,6 @@ _OVERRIDES = {
     "balance": ("train", "balance"),
     "past_noise": ("train", "past_noise_std"),
     "context_noise": ("train", "context_noise_std"),
-    "chain_start": ("train", "chain_start"),
     "checkpoint_every": ("train", "checkpoint_every"),
     "eval_every": ("train", "eval_every"),
     "fps": ("data", "fps"),
@@ -291,14 +290,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="std of the noise added to each window's context in training (beyond the paper; "
         "default 0)",
-    )
-    p.add_argument(
-        "--chain-start",
-        dest="chain_start",
-        choices=["data", "previous"],
-        default=None,
-        help="where CD's negative chain starts: data (the paper's CD, default) or previous "
-        "(the last past frame, as in generation)",
     )
     p.add_argument("--checkpoint-every", dest="checkpoint_every", type=_non_negative_int)
     p.add_argument("--eval-every", dest="eval_every", type=_non_negative_int)

@@ -200,22 +200,15 @@ class CRBM(GibbsModel):
         }
 
     def cd_statistics(
-        self,
-        v: Array,
-        p: Array,
-        z: Array,
-        rng: np.random.Generator,
-        k: int = 1,
-        start: Array | None = None,
+        self, v: Array, p: Array, z: Array, rng: np.random.Generator, k: int = 1
     ) -> CDResult:
-        """CD-k as for the FCRBM (``start``: where the chain starts instead of ``v``)."""
         if k < 1:
             raise ValueError(f"CD needs k >= 1 steps, got {k}")
         xp, W = self.xp, self.params["W"]
         c = self.condition(p, z)
         u = xp.asarray(rng.random((k, v.shape[0], self.n_hidden), dtype=np.float32))
         h0 = xp.sigmoid(c.b_hat + v @ W)
-        h = h0 if start is None else xp.sigmoid(c.b_hat + start @ W)
+        h = h0
         for step in range(k):
             vk = c.a_hat + xp.greater(h, u[step]) @ W.T
             h = xp.sigmoid(c.b_hat + vk @ W)

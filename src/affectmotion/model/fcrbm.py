@@ -345,18 +345,10 @@ class FCRBM(GibbsModel):
         return stats
 
     def cd_statistics(
-        self,
-        v: Array,
-        p: Array,
-        z: Array,
-        rng: np.random.Generator,
-        k: int = 1,
-        start: Array | None = None,
+        self, v: Array, p: Array, z: Array, rng: np.random.Generator, k: int = 1
     ) -> CDResult:
         """CD-k: positive statistics with hidden probabilities; the chain starts from sampled
         hiddens, uses mean-field visibles, and its last hidden step uses probabilities.
-        ``start`` (B, D), if given, is where the chain starts instead of the data ``v`` (its
-        hiddens sampled from there), e.g. the previous frame, as generation does.
 
         Fused form of ``phase_statistics(v, h0) - phase_statistics(v_k, h_k)``: the past
         projections and features are computed once, and terms linear in (v, h) use the
@@ -374,7 +366,7 @@ class FCRBM(GibbsModel):
         # faster on row-major operands than on transposed views
         vF0 = v @ Wv
         h0 = xp.sigmoid(c.b_hat + (vF0 * yF) @ WhT)
-        h = h0 if start is None else xp.sigmoid(c.b_hat + ((start @ Wv) * yF) @ WhT)
+        h = h0
         for step in range(k):
             hs = xp.greater(h, u[step])
             vk = c.a_hat + ((hs @ Wh) * yF) @ WvT

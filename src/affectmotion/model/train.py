@@ -63,10 +63,6 @@ class TrainConfig:
     # beyond the paper: Gaussian noise of this std added to each window's context (in affect
     # units), so the model also learns the states between the recorded levels (0: the paper's)
     context_noise_std: float = 0.0
-    # where the negative chain of CD starts: "data" (the target frame: the paper's CD) or
-    # "previous" (the last past frame, where generation starts its Gibbs chain; beyond the
-    # paper: it lowers the "stay where you are" mode that a chain started at the data never sees)
-    chain_start: str = "data"
     balance: bool = True  # every zone contributes equally to an epoch
     checkpoint_every: int = 10  # epochs (0: only at the end)
     checkpoint_every_batches: int = 0  # also mid-epoch (0: never)
@@ -77,8 +73,6 @@ class TrainConfig:
     divergence_factor: float = 20.0  # epoch error above this times the best so far -> stop
 
     def __post_init__(self) -> None:
-        if self.chain_start not in ("data", "previous"):
-            raise ConfigError(f"chain_start must be 'data' or 'previous', not {self.chain_start!r}")
         if min(self.past_noise_std, self.context_noise_std) < 0:
             raise ConfigError(
                 f"bad training settings: past_noise_std={self.past_noise_std}, "
@@ -549,14 +543,8 @@ class Trainer:
                     p = training_past(p, cfg, self.rng)
                     z = training_context(z, cfg, self.rng)
                     with np.errstate(over="ignore", invalid="ignore"):  # the guard checks
-                        start = p[:, -data.n_visible :] if cfg.chain_start == "previous" else None
                         res = self.model.cd_statistics(
-                            xp.asarray(v),
-                            xp.asarray(p),
-                            xp.asarray(z),
-                            self.rng,
-                            cfg.cd_steps,
-                            start=None if start is None else xp.asarray(start),
+                            xp.asarray(v), xp.asarray(p), xp.asarray(z), self.rng, cfg.cd_steps
                         )
                     if not math.isfinite(res.recon_error):
                         raise self._diverged(f"reconstruction error {res.recon_error}")
