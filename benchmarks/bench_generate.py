@@ -171,7 +171,8 @@ def paper_model(seed: int) -> FCRBM:
 
 
 # -- quality -----------------------------------------------------------------------------------
-def training_reference(ckpt, data: str | None) -> Q.Reference:
+def training_motions(ckpt, data: str | None) -> list:
+    """The recorded motions the checkpoint was trained on."""
     from affectmotion.corpus import load_corpus
 
     corpus = ckpt.meta.get("corpus")
@@ -180,7 +181,12 @@ def training_reference(ckpt, data: str | None) -> Q.Reference:
     fps = float(ckpt.representation.fps_)
     clips = load_corpus(corpus, data, fps=fps)
     names = set(ckpt.meta.get("train_clips") or [c.name for c in clips])
-    motions = [c.motion for c in clips if c.name in names]
+    return [c.motion for c in clips if c.name in names]
+
+
+def training_reference(ckpt, data: str | None) -> Q.Reference:
+    corpus = ckpt.meta.get("corpus")
+    motions = training_motions(ckpt, data)
     t0 = time.perf_counter()
     ref = Q.reference(motions)
     print(
@@ -296,6 +302,42 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
     return ok_all
 
 
+FIG5 = [("HVHA", "HVLA"), ("HVHA", "LVHA"), ("HVNA", "LVNA"), ("NVHA", "NVLA")]
+
+
+def fig5_walking(ckpt, ref: Q.Reference, motions, seeds: int = 4) -> int:
+    """The paper's Fig. 5 transitions (2 s hold, 3 s ramp, 6 s after), ``seeds`` runs each:
+    how many keep walking upright after the ramp (moving and walking as in the stability check,
+    and the figure's height at least 0.85 of the recordings')."""
+    fps = float(ckpt.representation.fps_)
+    hold, ramp, after = round(2 * fps), round(3 * fps), round(6 * fps)
+
+    def height(m) -> np.ndarray:
+        body, _ = Q.body_frame(m, ref.root)
+        return body[:, :, 1].max(axis=1) - body[:, :, 1].min(axis=1)
+
+    tall = float(np.mean(np.concatenate([height(m) for m in motions])))
+    print(f"Fig. 5 transitions: {hold / fps:.0f} s hold, {ramp / fps:.0f} s ramp, {seeds} seeds")
+    good = 0
+    for a, b in FIG5:
+        cells = []
+        for seed in range(seeds):
+            sched = transition(zone_centre(a), zone_centre(b), hold, ramp)
+            with np.errstate(all="ignore"):
+                gen = generate(ckpt, sched, hold + ramp + after, rng=seed)
+            m = generation_motions(ckpt, gen)[0]
+            rest = m.slice(hold + ramp, m.n_frames)
+            s = Q.stability(rest, ref)
+            h = float(height(rest).mean()) / tall
+            ok = s.finite and s.walking and s.moving and h >= 0.85
+            good += ok
+            word = "walks" if ok else "FAIL "
+            cells.append(f"{word} (height {h:.2f}, still {s.min_variance:.2f})")
+        print(f"  {a} -> {b}: " + ", ".join(cells))
+    print(f"  {good} of {len(FIG5) * seeds} runs keep walking upright after the ramp")
+    return good
+
+
 def main() -> int:
     args = ARGS
     assert args is not None
@@ -319,6 +361,9 @@ def main() -> int:
         results["control"] = control(ckpt, args.seed)
     if args.what in ("transitions", "all"):
         results["transitions"] = transitions(ckpt, ref, args.seed)
+        motions = training_motions(ckpt, args.data)
+        walking = fig5_walking(ckpt, ref, motions)
+        results["fig5 walking"] = walking == len(FIG5) * 4
     print("summary: " + ", ".join(f"{k} {'ok' if v else 'NOT ok'}" for k, v in results.items()))
     return 0
 
