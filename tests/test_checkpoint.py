@@ -179,3 +179,18 @@ def test_seed_set_checks_shapes() -> None:
         SeedSet(np.zeros((2, 6, 3)), np.zeros((3, 2)))
     with pytest.raises(ValueError):
         SeedSet(np.zeros((6, 3)), np.zeros((6, 2)))
+
+
+@pytest.mark.parametrize("name", ["bandai-walk", "moda-positions"])
+def test_shipped_models_are_complete_checkpoints(name: str) -> None:
+    from affectmotion.model.train import TrainConfig
+    from affectmotion.pretrained import model_path
+
+    ck = load_checkpoint(model_path(name))
+    assert ck.meta["corpus"] == name and ck.train_state is None
+    # its training settings are today's (resume, evaluate --holdout-zone and the CRBM baseline
+    # read them back)
+    cfg = TrainConfig.from_dict(ck.config["train"])
+    assert cfg.epochs == len(ck.history) == 600
+    assert ck.representation.n_dims_ == ck.model.n_visible
+    assert set(ck.seeds) == set(ck.meta["zone_frames"])
