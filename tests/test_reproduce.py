@@ -12,14 +12,17 @@ from affectmotion.mocap.bvh import read_bvh
 def test_reproduce_paper_writes_every_section(data_root: Path, tmp_path: Path) -> None:
     out = tmp_path / "repro"
     args = ["reproduce", "paper", "--data", str(data_root), "--out", str(out), "--quiet"]
-    assert main([*args, "--clips-per-zone", "2", "--seconds", "4"]) == 0
+    more = ["--clips-per-zone", "2", "--seconds", "4", "--transition-model", "bandai-walk"]
+    assert main([*args, *more]) == 0
     report = json.loads((out / "report.json").read_text())
+    assert report["transition_model"].endswith("fcrbm-bandai-walk.npz")
     zones = {z["zone"] for z in report["V.A"]}
     assert {"HVHA", "NVNA", "LVLA", "HVLA"} <= zones
     assert len(report["V.B"]) == 4
     for t in report["V.B"]:
         assert read_bvh(out / f"V.B_{t['transition']}.bvh").n_frames == 300
         assert (out / f"V.B_{t['transition']}.png").stat().st_size > 1000
+        assert t["stillest_after"] >= 0.0
     assert [p["commanded_arousal"] for p in report["V.C"]["points"]] == [
         -1.5,
         -1.0,

@@ -25,7 +25,7 @@ from affectmotion.evaluate.features import FEATURE_NAMES
 from affectmotion.evaluate.protocol import DEFAULT_FPS, build_reference, featurise
 from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.generate import constant, generate, generation_motions, transition, write_motion
-from affectmotion.generate.quality import walking_speed
+from affectmotion.generate.quality import per_second_variance, walking_speed
 from affectmotion.model.checkpoint import load_checkpoint
 from affectmotion.pretrained import resolve_model
 from affectmotion.render import RenderClip, render_clips, render_strip
@@ -76,8 +76,11 @@ def reproduce_paper(
     seconds: float = 8.0,
     study: bool = True,
     progress: bool = True,
+    transition_model: str | Path | None = None,
 ) -> dict:
-    """Run Section V and write ``report.json``, ``report.md`` and the files they refer to."""
+    """Run Section V and write ``report.json``, ``report.md`` and the files they refer to.
+    ``transition_model`` (default: ``model``) is the checkpoint for V.B, which the paper
+    trained longer (2000 epochs)."""
     check_clips_per_zone(clips_per_zone)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -90,6 +93,11 @@ def reproduce_paper(
     ref = build_reference(recorded, rng, "bandai-walk", progress=progress)
     rec = ref.recogniser
     report: dict = {"model": str(model_path), "seed": seed, "paper": PAPER}
+    trans_ckpt = ckpt
+    if transition_model is not None:
+        trans_path = resolve_model(transition_model)
+        trans_ckpt = load_checkpoint(trans_path)
+        report["transition_model"] = str(trans_path)
 
     # V.A expressivity: every zone, seeded from the same zone (HVLA: from the nearest)
     zones = sorted(ckpt.seeds) + (["HVLA"] if "HVLA" not in ckpt.seeds else [])
@@ -137,7 +145,7 @@ def reproduce_paper(
         a, b = zone_centre(src), zone_centre(dst)
         name = f"{src}_to_{dst}"
         clip = _generated_clip(
-            ckpt, transition(a, b, hold, ramp), hold + ramp + after, rng, name, {}
+            trans_ckpt, transition(a, b, hold, ramp), hold + ramp + after, rng, name, {}
         )
         m = clip.motion
         before = Clip(m.slice(0, hold), {}, name + "_before")
@@ -153,6 +161,15 @@ def reproduce_paper(
                 "moves_the_right_way": bool(np.all((r1 - r0) * moved >= 0)),
                 "speed_before": round(float(walking_speed(before.motion).mean()), 1),
                 "speed_after": round(float(walking_speed(late.motion).mean()), 1),
+                # the stillest second after the ramp against the mean second before it: near 0
+                # when the pose freezes while the root keeps moving
+                "stillest_after": round(
+                    float(
+                        per_second_variance(late.motion).min()
+                        / max(per_second_variance(before.motion).mean(), 1e-12)
+                    ),
+                    3,
+                ),
             }
         )
         write_motion(out / f"V.B_{name}.bvh", m, "bvh")
@@ -288,14 +305,15 @@ def _markdown(r: dict) -> str:
         "",
     ]
     lines += [
-        "| transition | recognised before | after | right direction | speed before -> after |"
+        "| transition | recognised before | after | right direction | speed before -> after "
+        "| stillest second after (of the mean before) |"
     ]
-    lines += ["| --- | --- | --- | --- | --- |"]
+    lines += ["| --- | --- | --- | --- | --- | --- |"]
     for t in r["V.B"]:
         lines.append(
             f"| {t['transition']} | {_fmt(t['recognised_before'])} | {_fmt(t['recognised_after'])} "
             f"| {'yes' if t['moves_the_right_way'] else 'no'} | {t['speed_before']} -> "
-            f"{t['speed_after']} |"
+            f"{t['speed_after']} | {t['stillest_after']:.2f} |"
         )
     c = r["V.C"]
     lines += ["", "## V.C Extrapolation", f"Paper: {r['paper']['V.C']}.", ""]

@@ -18,6 +18,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", default=None, help="data root (default: ../shared/data)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--model", default=None, help="checkpoint (default: the shipped model)")
+    p.add_argument(
+        "--transition-model",
+        default=None,
+        help="checkpoint for V.B, trained longer as in the paper (default: --model)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--clips-per-zone", type=int, default=3)
     p.add_argument("--seconds", type=float, default=8.0, help="length of generated clips")
@@ -38,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
         seconds=args.seconds,
         study=not args.no_study,
         progress=not args.quiet,
+        transition_model=args.transition_model,
     )
     print(f"wrote {Path(args.out) / 'report.md'} and report.json")
     return 0
