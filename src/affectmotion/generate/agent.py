@@ -113,10 +113,11 @@ class PoseDecoder:
     agent's root incrementally: the same numbers as ``Representation.inverse_transform`` of
     each agent's whole sequence.
 
-    Every agent's frame goes through the representation's own inverse placed at the origin
-    facing +Z (its root deltas zeroed); the agent's integrated heading and ground position are
-    then applied to the figure below the root, and each Euler triple is replaced by its
-    equivalent nearest the agent's previous frame."""
+    BVH models: the local rotations come straight from the rows' exp maps (and the mover's
+    from its tilt under the agent's integrated heading), the mover's translation from its
+    integrated ground position; each Euler triple is the equivalent nearest the agent's previous
+    frame. Position models: each frame goes through the representation's own inverse placed at
+    the origin facing +Z (its root deltas zeroed), then is turned and moved."""
 
     ROOT_FEATURES = ("root.heading_delta", "root.velocity.side", "root.velocity.forward")
 
@@ -128,16 +129,12 @@ class PoseDecoder:
         self.kind = rep.kind_
         names = list(rep.all_names_)
         kept = list(rep.dim_names_)
-        self.mean = np.asarray(rep.mean_, np.float64)
-        self.std = np.asarray(rep.std_, np.float64)
-        # where the root deltas are: a kept dimension (index into rows) or a constant
-        self.delta_dims: list[int | None] = []
-        self.delta_consts: list[float] = []
         for n in self.ROOT_FEATURES:
             if n not in names:
                 raise ConfigError(f"the representation has no {n!r} feature: cannot make poses")
-            self.delta_dims.append(kept.index(n) if n in kept else None)
-            self.delta_consts.append(float(np.asarray(rep.constants_)[names.index(n)]))
+        # the root deltas: their raw columns, and their rows' dimensions where they are kept
+        self.delta_cols = [names.index(n) for n in self.ROOT_FEATURES]
+        self.delta_dims = [kept.index(n) for n in self.ROOT_FEATURES if n in kept]
         if self.kind == "positions":
             self.names = list(rep.point_names_)
             return
@@ -175,12 +172,6 @@ class PoseDecoder:
             channels=None,
         )
 
-    def _deltas(self, rows: np.ndarray) -> np.ndarray:
-        out = np.empty((len(rows), 3))
-        for i, (k, c) in enumerate(zip(self.delta_dims, self.delta_consts, strict=True)):
-            out[:, i] = c if k is None else rows[:, k] * self.std[k] + self.mean[k]
-        return out
-
     def decode(
         self, rows: np.ndarray, state: _RootState, integrate: np.ndarray | None = None
     ) -> tuple[dict[str, np.ndarray | None], _RootState]:
@@ -190,7 +181,8 @@ class PoseDecoder:
         rows = np.asarray(rows, np.float64)
         B = len(rows)
         move = np.ones(B, bool) if integrate is None else np.asarray(integrate, bool)
-        d = self._deltas(rows)
+        raw = self.rep.unstandardise(rows)
+        d = raw[:, self.delta_cols]
         # the same integration as representation.root.integrate_ground, one frame at a time
         psi = state.psi + np.where(move, d[:, 0], 0.0)
         c, s = np.cos(psi), np.sin(psi)
@@ -200,8 +192,7 @@ class PoseDecoder:
             # every agent's frame at the origin facing +Z, then turned and moved
             local = rows.copy()
             for k in self.delta_dims:
-                if k is not None:
-                    local[:, k] = -self.mean[k] / self.std[k]
+                local[:, k] = -self.rep.mean_[k] / self.rep.std_[k]
             base = self.rep.inverse_transform(local)
             yaw = yaw_matrices(psi)
             shift = np.stack([gx, np.zeros(B), gz], axis=1)
@@ -216,8 +207,6 @@ class PoseDecoder:
         sk = self.sk
         # straight from the exp maps to local rotation matrices (the representation's inverse
         # without its Euler round trip), the mover's placed by the integrated root
-        raw = np.tile(np.asarray(self.rep.constants_, np.float64), (B, 1))
-        raw[:, self.rep.keep_] = rows * self.std + self.mean
         rot = np.broadcast_to(self.rest_rotations, (B, sk.n_joints, 3, 3)).copy()
         n_rot = 3 * len(self.rot_joints)
         local = expmap_to_matrices(raw[:, 7 : 7 + n_rot].reshape(B, -1, 3))

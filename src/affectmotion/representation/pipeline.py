@@ -112,6 +112,13 @@ class Representation:
     def _standardise(self, raw: np.ndarray) -> np.ndarray:
         return ((raw[:, self.keep_] - self.mean_) / self.std_).astype(np.float32)
 
+    def unstandardise(self, rows: np.ndarray) -> np.ndarray:
+        """Standardised rows ``(F, D)`` back to every raw dimension ``(F, len(all_names_))``,
+        the dropped constant ones included (float64)."""
+        raw = np.tile(np.asarray(self.constants_, np.float64), (len(rows), 1))
+        raw[:, self.keep_] = rows * self.std_ + self.mean_
+        return raw
+
     def _check_bvh(self, m: Motion | PointMotion) -> None:
         if not isinstance(m, Motion) or not m.skeleton.same_structure(self.skeleton_):
             raise ConfigError(
@@ -244,8 +251,7 @@ class Representation:
         if not np.all(np.isfinite(rows)):
             raise ConfigError("rows contain NaN or infinity")
         start = start or RootStart()
-        raw = np.tile(self.constants_, (len(rows), 1))
-        raw[:, self.keep_] = rows * self.std_ + self.mean_
+        raw = self.unstandardise(rows)
         psi, ground = integrate_ground(raw[:, :3], start)
         height = raw[:, 3]
         if self.kind_ == "positions":
