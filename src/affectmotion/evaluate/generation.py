@@ -140,9 +140,9 @@ class RowPredictor(Predictor):
         return rows, seeds, [None] * len(values)
 
 
-def linear_ar_baseline(checkpoint: Any, clips: Sequence) -> RowPredictor:
-    """Fit the linear autoregressive baseline on the checkpoint's training clips."""
-    from affectmotion.model.baselines import LinearAR
+def _checkpoint_training_set(checkpoint: Any, clips: Sequence) -> Any:
+    """The TrainingSet of the checkpoint's training clips (all of ``clips`` if it names none),
+    in its representation and order."""
     from affectmotion.model.data import prepare_data
 
     train_names = set(checkpoint.meta.get("train_clips", []))
@@ -156,7 +156,24 @@ def linear_ar_baseline(checkpoint: Any, clips: Sequence) -> RowPredictor:
         holdout=["none"],
         representation=checkpoint.representation,
     )
-    return RowPredictor(LinearAR.fit(prep.train), "linear-ar")
+    return prep.train
+
+
+def _train_config(checkpoint: Any, epochs: int | None) -> Any:
+    """The checkpoint's training settings, with ``epochs`` instead of its own if given."""
+    from affectmotion.model.train import TrainConfig
+
+    cfg = dict(checkpoint.config.get("train", {}))
+    if epochs is not None:
+        cfg["epochs"] = int(epochs)
+    return TrainConfig.from_dict(cfg)
+
+
+def linear_ar_baseline(checkpoint: Any, clips: Sequence) -> RowPredictor:
+    """Fit the linear autoregressive baseline on the checkpoint's training clips."""
+    from affectmotion.model.baselines import LinearAR
+
+    return RowPredictor(LinearAR.fit(_checkpoint_training_set(checkpoint, clips)), "linear-ar")
 
 
 def repeat_last_baseline(checkpoint: Any) -> RowPredictor:
@@ -335,17 +352,14 @@ def train_without_zone(
     from affectmotion.model.checkpoint import Checkpoint
     from affectmotion.model.data import prepare_data
     from affectmotion.model.fcrbm import FCRBM
-    from affectmotion.model.train import TrainConfig, Trainer
+    from affectmotion.model.train import Trainer
 
     if zone not in ZONE_ORDER:
         raise ConfigError(f"--holdout-zone: {zone!r} is not a zone code ({', '.join(ZONE_ORDER)})")
     keep = [c for c in clips if c.zone is not None and c.zone != zone]
     if len(keep) == len([c for c in clips if c.zone is not None]):
         raise ConfigError(f"--holdout-zone {zone}: the corpus has no clip of that zone to hold out")
-    cfg = dict(checkpoint.config.get("train", {}))
-    if epochs is not None:
-        cfg["epochs"] = int(epochs)
-    tcfg = TrainConfig.from_dict(cfg)
+    tcfg = _train_config(checkpoint, epochs)
     model_cfg = checkpoint.model.config
     if getattr(checkpoint.model, "kind", "") != "fcrbm":
         raise ConfigError("--holdout-zone retrains the FCRBM; the model given is not one")
@@ -384,31 +398,18 @@ def train_crbm_baseline(
     Trainer on the checkpoint's training clips with its representation, hidden units, order
     and training settings (``epochs`` epochs), as a checkpoint sharing the model's seeds."""
     from affectmotion.model.baselines import CRBM, CRBMConfig
-    from affectmotion.model.data import prepare_data
-    from affectmotion.model.train import TrainConfig, Trainer
+    from affectmotion.model.train import Trainer
 
-    train_names = set(checkpoint.meta.get("train_clips", []))
-    use = [c for c in clips if not train_names or c.name in train_names]
-    if not use:
-        raise ConfigError("none of the checkpoint's training clips is in the corpus given")
-    prep = prepare_data(
-        use,
-        checkpoint.context,
-        int(checkpoint.model.order),
-        holdout=["none"],
-        representation=checkpoint.representation,
-    )
-    cfg = dict(checkpoint.config.get("train", {}))
-    cfg["epochs"] = int(epochs)
-    tcfg = TrainConfig.from_dict(cfg)
+    train = _checkpoint_training_set(checkpoint, clips)
+    tcfg = _train_config(checkpoint, epochs)
     ccfg = CRBMConfig(
-        n_visible=prep.train.n_visible,
+        n_visible=train.n_visible,
         n_context=checkpoint.context.n_dims,
         n_hidden=int(checkpoint.model.n_hidden),
         order=int(checkpoint.model.order),
     )
     model = CRBM.init(ccfg, rng)
-    result = Trainer(model, prep.train, tcfg, rng, progress=progress).run()
+    result = Trainer(model, train, tcfg, rng, progress=progress).run()
     meta = {**checkpoint.meta, "baseline": "crbm", "epochs": int(epochs)}
     return dataclasses.replace(
         checkpoint,
