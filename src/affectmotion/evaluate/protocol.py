@@ -306,27 +306,38 @@ def _safe(fn, *args: object) -> float:
         return float("nan")
 
 
-def _quality(
-    ref: Reference,
-    xa: np.ndarray,
-    xb: np.ndarray,
-    bodies_a: Sequence[Body],
-    bodies_b: Sequence[Body],
-    coords_a: np.ndarray,
-    coords_b: np.ndarray,
-    rng: np.random.Generator,
-) -> dict[str, float]:
+@dataclass
+class _ClipSet:
+    """Some clips of a table: their window features, bodies and window coordinates."""
+
+    x: np.ndarray
+    bodies: list[Body]
+    coords: np.ndarray
+
+
+def _clip_set(
+    table: ClipFeatures, coords: np.ndarray, coord_clip: np.ndarray, clips: Sequence[int]
+) -> _ClipSet:
+    """The clips ``clips`` of ``table`` (``coords``/``coord_clip``: its window coordinates)."""
+    return _ClipSet(
+        table.x[np.isin(table.clip, clips)],
+        [table.bodies[c] for c in clips],
+        coords[np.isin(coord_clip, clips)],
+    )
+
+
+def _quality(ref: Reference, a: _ClipSet, b: _ClipSet, rng: np.random.Generator) -> dict:
     """Distances between a candidate set (a) and a recorded set (b)."""
-    za, zb = ref.z(xa), ref.z(xb)
+    za, zb = ref.z(a.x), ref.z(b.x)
     out = {
         "fid": _safe(M.frechet_distance, za, zb) if len(za) >= 2 and len(zb) >= 2 else np.nan,
         "kid": _safe(M.kernel_distance, za, zb) if len(za) >= 2 and len(zb) >= 2 else np.nan,
-        "npss": _pairs_npss(coords_a, coords_b, rng, NPSS_PAIRS),
+        "npss": _pairs_npss(a.coords, b.coords, rng, NPSS_PAIRS),
     }
     for key in ("acceleration", "jerk"):
-        if bodies_a and bodies_b:
-            ha = sum(_hist_counts(ref, b, key) for b in bodies_a)
-            hb = sum(_hist_counts(ref, b, key) for b in bodies_b)
+        if a.bodies and b.bodies:
+            ha = sum(_hist_counts(ref, body, key) for body in a.bodies)
+            hb = sum(_hist_counts(ref, body, key) for body in b.bodies)
             out[f"hellinger_{key}"] = M.hellinger(ha, hb)
         else:
             out[f"hellinger_{key}"] = float("nan")
@@ -460,12 +471,8 @@ def score_clips(
     if use:
         result["overall"] = _quality(
             ref,
-            cand.x[np.isin(cand.clip, use)],
-            rec.x[np.isin(rec.clip, rz_all)],
-            [cand.bodies[c] for c in use],
-            [rec.bodies[c] for c in rz_all],
-            coords[np.isin(coord_clip, use)],
-            rec_coords[np.isin(rec_coord_clip, rz_all)],
+            _clip_set(cand, coords, coord_clip, use),
+            _clip_set(rec, rec_coords, rec_coord_clip, rz_all),
             rng,
         )
         result["overall"]["clips"] = len(use)
@@ -495,17 +502,11 @@ def score_clips(
             for d, dim in enumerate(("valence", "arousal")):
                 mw[dim] = M.mann_whitney_u(rec_pred[rz, d], values[cz, d]).to_dict()
             entry["mann_whitney"] = mw
-            xa = cand.x[np.isin(cand.clip, cz)]
-            xb = rec.x[np.isin(rec.clip, rz)]
             entry.update(
                 _quality(
                     ref,
-                    xa,
-                    xb,
-                    [cand.bodies[c] for c in cz],
-                    [rec.bodies[c] for c in rz],
-                    coords[np.isin(coord_clip, cz)],
-                    rec_coords[np.isin(rec_coord_clip, rz)],
+                    _clip_set(cand, coords, coord_clip, cz),
+                    _clip_set(rec, rec_coords, rec_coord_clip, rz),
                     rng,
                 )
             )
@@ -564,12 +565,8 @@ def score_recorded(ref: Reference, rng: np.random.Generator) -> dict[str, object
             entry.update(
                 _quality(
                     ref,
-                    rec.x[np.isin(rec.clip, a)],
-                    rec.x[np.isin(rec.clip, b)],
-                    [rec.bodies[c] for c in a],
-                    [rec.bodies[c] for c in b],
-                    coords[np.isin(coord_clip, a)],
-                    coords[np.isin(coord_clip, b)],
+                    _clip_set(rec, coords, coord_clip, a),
+                    _clip_set(rec, coords, coord_clip, b),
                     rng,
                 )
             )
@@ -579,12 +576,8 @@ def score_recorded(ref: Reference, rng: np.random.Generator) -> dict[str, object
     if halves_a and halves_b:
         result["overall"] = _quality(
             ref,
-            rec.x[np.isin(rec.clip, halves_a)],
-            rec.x[np.isin(rec.clip, halves_b)],
-            [rec.bodies[c] for c in halves_a],
-            [rec.bodies[c] for c in halves_b],
-            coords[np.isin(coord_clip, halves_a)],
-            coords[np.isin(coord_clip, halves_b)],
+            _clip_set(rec, coords, coord_clip, halves_a),
+            _clip_set(rec, coords, coord_clip, halves_b),
             rng,
         )
     return result
