@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from affectmotion.commands.argtypes import non_negative_float as _non_negative_float
 from affectmotion.commands.argtypes import non_negative_int as _non_negative_int
 from affectmotion.commands.argtypes import positive_float as _positive_float
 from affectmotion.commands.argtypes import positive_int as _positive_int
@@ -58,16 +58,6 @@ def _load_clips(corpus: str, data: str | None, options: dict, progress: bool) ->
     if options.get("phases"):
         return phase_shifted(load_corpus(corpus, data, fps=None, progress=progress), fps)
     return load_corpus(corpus, data, fps=fps, progress=progress)
-
-
-def _non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
 
 
 def _explicit(args: argparse.Namespace) -> dict[tuple[str, str], Any]:
