@@ -184,9 +184,9 @@ def training_motions(ckpt, data: str | None) -> list:
     return [c.motion for c in clips if c.name in names]
 
 
-def training_reference(ckpt, data: str | None) -> Q.Reference:
+def training_reference(ckpt, motions: list) -> Q.Reference:
+    """The reference statistics of the checkpoint's training motions (printed)."""
     corpus = ckpt.meta.get("corpus")
-    motions = training_motions(ckpt, data)
     t0 = time.perf_counter()
     ref = Q.reference(motions)
     print(
@@ -354,14 +354,14 @@ def main() -> int:
     if args.what in ("speed", "all"):
         speed(paper_model(args.seed), args.seconds, args.seed)
     results = {}
-    ref = training_reference(ckpt, args.data) if args.what != "control" else None
+    motions = training_motions(ckpt, args.data) if args.what != "control" else []
+    ref = training_reference(ckpt, motions) if args.what != "control" else None
     if args.what in ("stability", "all"):
         results["stability"] = stability(ckpt, ref, args.frames, args.seed)
     if args.what in ("control", "all"):
         results["control"] = control(ckpt, args.seed)
     if args.what in ("transitions", "all"):
         results["transitions"] = transitions(ckpt, ref, args.seed)
-        motions = training_motions(ckpt, args.data)
         walking = fig5_walking(ckpt, ref, motions)
         results["fig5 walking"] = walking == len(FIG5) * 4
     print("summary: " + ", ".join(f"{k} {'ok' if v else 'NOT ok'}" for k, v in results.items()))
