@@ -45,6 +45,7 @@ if ARGS is not None and ARGS.threads:
 import numpy as np  # noqa: E402
 
 from affectmotion.corpus.clip import ZONES, zone_centre  # noqa: E402
+from affectmotion.demo import PAPER_TRANSITIONS  # noqa: E402
 from affectmotion.generate import quality as Q  # noqa: E402
 from affectmotion.generate.export import generation_motions  # noqa: E402
 from affectmotion.generate.sampler import (  # noqa: E402
@@ -260,7 +261,7 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
     fps = float(ckpt.representation.fps_)
     hold, ramp, after = round(5 * fps), round(2 * fps), round(10 * fps)
     pairs = [("LVLA", "HVHA"), ("HVHA", "LVLA"), ("NVLA", "NVHA"), ("NVHA", "NVLA")]
-    pairs += [("HVHA", "HVLA"), ("HVHA", "LVHA"), ("HVNA", "LVNA")]  # the rest of Fig. 5
+    pairs += [p for p in PAPER_TRANSITIONS if p not in pairs]  # the rest of Fig. 5
     print(
         f"transitions: hold 5 s, ramp 2 s, then 10 s; per-frame change limit {ref.max_change:.2f}"
     )
@@ -302,9 +303,6 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
     return ok_all
 
 
-FIG5 = [("HVHA", "HVLA"), ("HVHA", "LVHA"), ("HVNA", "LVNA"), ("NVHA", "NVLA")]
-
-
 def fig5_walking(ckpt, ref: Q.Reference, motions, seeds: int = 4) -> int:
     """The paper's Fig. 5 transitions (2 s hold, 3 s ramp, 6 s after), ``seeds`` runs each:
     how many keep walking upright after the ramp (moving and walking as in the stability check,
@@ -319,7 +317,7 @@ def fig5_walking(ckpt, ref: Q.Reference, motions, seeds: int = 4) -> int:
     tall = float(np.mean(np.concatenate([height(m) for m in motions])))
     print(f"Fig. 5 transitions: {hold / fps:.0f} s hold, {ramp / fps:.0f} s ramp, {seeds} seeds")
     good = 0
-    for a, b in FIG5:
+    for a, b in PAPER_TRANSITIONS:
         cells = []
         for seed in range(seeds):
             sched = transition(zone_centre(a), zone_centre(b), hold, ramp)
@@ -334,7 +332,7 @@ def fig5_walking(ckpt, ref: Q.Reference, motions, seeds: int = 4) -> int:
             word = "walks" if ok else "FAIL "
             cells.append(f"{word} (height {h:.2f}, still {s.min_variance:.2f})")
         print(f"  {a} -> {b}: " + ", ".join(cells))
-    print(f"  {good} of {len(FIG5) * seeds} runs keep walking upright after the ramp")
+    print(f"  {good} of {len(PAPER_TRANSITIONS) * seeds} runs keep walking upright after the ramp")
     return good
 
 
@@ -363,7 +361,7 @@ def main() -> int:
     if args.what in ("transitions", "all"):
         results["transitions"] = transitions(ckpt, ref, args.seed)
         walking = fig5_walking(ckpt, ref, motions)
-        results["fig5 walking"] = walking == len(FIG5) * 4
+        results["fig5 walking"] = walking == len(PAPER_TRANSITIONS) * 4
     print("summary: " + ", ".join(f"{k} {'ok' if v else 'NOT ok'}" for k, v in results.items()))
     return 0
 
