@@ -217,7 +217,7 @@ def free_run_report(model, held: TrainingSet, frames: int, rng) -> dict:
 # -- sections ------------------------------------------------------------------------------
 def throughput(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
     print(f"\n== throughput: D={D} H={H} F={F} N={N} batch={BATCH}, {data.n_frames} frames/epoch")
-    mcfg = FCRBMConfig(D, data.coding.n_dims, H, F, N)
+    mcfg = FCRBMConfig(D, data.coding.n_inputs, H, F, N)
     # the two implementations compute the same update
     cfg = TrainConfig(epochs=1, eval_every=0, checkpoint_every=0, balance=False, cd_steps=2)
     small = subset(data, 1000)
@@ -280,7 +280,7 @@ def memory(data: TrainingSet, D: int, out: dict) -> None:
     cfg = TrainConfig(epochs=1, eval_every=0, checkpoint_every=0, balance=False)
     recs = []
     for order in (3, 6, 12):
-        mcfg = FCRBMConfig(D, data.coding.n_dims, H, F, order)
+        mcfg = FCRBMConfig(D, data.coding.n_inputs, H, F, order)
         d = TrainingSet.from_clips(
             [(few.clip_rows(i), few.coding.decode(few.clip_z(i))) for i in range(len(few.names))],
             order=order,
@@ -307,7 +307,7 @@ def memory(data: TrainingSet, D: int, out: dict) -> None:
 
 def scaling(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
     print("\n== cost against corpus size (CD-1, fast)")
-    mcfg = FCRBMConfig(D, data.coding.n_dims, H, F, N)
+    mcfg = FCRBMConfig(D, data.coding.n_inputs, H, F, N)
     cfg = TrainConfig(epochs=1, eval_every=0, checkpoint_every=0, balance=False)
     recs = []
     for frames in (10_000, 20_000, 40_000):
@@ -348,7 +348,7 @@ def quality(
         f"{held.n_frames} frames)"
         + (f"; models trained {epochs} epochs on {tr.n_frames} frames" if trains else "")
     )
-    D, L = tr.n_visible, tr.coding.n_dims
+    D, L = tr.n_visible, tr.coding.n_inputs
     idx = held.valid
     res: dict = {"epochs": epochs, "heldout_clips": prep.heldout_clips}
     base = TrainConfig(epochs=epochs, eval_every=0, checkpoint_every=0)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from affectmotion.errors import CheckpointError
+from affectmotion.errors import CheckpointError, ConfigError
 from affectmotion.model.baselines import CRBM, CRBMConfig
 from affectmotion.model.checkpoint import (
     FORMAT_VERSION,
@@ -100,6 +100,22 @@ def test_round_trip_keeps_every_part(real: dict, tmp_path: Path) -> None:
     np.testing.assert_array_equal(ts.velocity["Wv"], ck.train_state.velocity["Wv"])
     a, b = ts.make_rng(), ck.train_state.make_rng()
     np.testing.assert_array_equal(a.random(5), b.random(5))
+
+
+def test_context_coding_with_a_constant_unit() -> None:
+    plain, const = ContextCoding(), ContextCoding(constant=True)
+    assert (plain.n_dims, plain.n_inputs, const.n_dims, const.n_inputs) == (2, 2, 2, 3)
+    values = np.float32([[-1.0, 1.5], [0.0, -1.5]])
+    np.testing.assert_array_equal(plain.encode(values), values + 2)
+    z = const.encode(values)
+    np.testing.assert_array_equal(z, [[1.0, 3.5, 1.0], [2.0, 0.5, 1.0]])
+    np.testing.assert_array_equal(const.decode(z), values)
+    np.testing.assert_array_equal(const.encode([0.0, 0.0]), [2.0, 2.0, 1.0])
+    assert ContextCoding.from_dict(const.to_dict()) == const
+    # files written before the option have no "constant" key: no constant unit
+    assert ContextCoding.from_dict({"names": ["valence", "arousal"], "offset": 2.0}) == plain
+    with pytest.raises(ConfigError, match="expected 2"):
+        const.encode([0.0, 0.0, 1.0])
 
 
 def test_the_file_is_an_npz_without_pickles(real: dict, tmp_path: Path) -> None:

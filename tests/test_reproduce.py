@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from affectmotion.cli import main
 from affectmotion.mocap.bvh import read_bvh
 
@@ -50,3 +52,6 @@ def test_reproduce_paper_writes_every_section(data_root: Path, tmp_path: Path) -
 def test_reproduce_refuses_bad_arguments(tmp_path: Path, capsys) -> None:
     assert main(["reproduce", "paper", "--out", str(tmp_path), "--clips-per-zone", "1"]) == 2
     assert "--clips-per-zone" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["reproduce", "paper", "--out", str(tmp_path), "--seconds", "0"])
+    assert "--seconds: must be a positive number" in capsys.readouterr().err

@@ -136,6 +136,11 @@ def test_training_past_and_context_noise() -> None:
     jittered = training_context(z, TrainConfig(context_noise_std=0.3), np.random.default_rng(3))
     assert np.allclose((jittered - z).std(axis=0), 0.3, atol=0.02)
     assert abs(float(np.corrcoef((jittered - z).T)[0, 1])) < 0.1
+    # a constant unit after the affect values keeps its 1
+    zc = np.tile(np.float32([[1.0, 3.0, 1.0]]), (B, 1))
+    jc = training_context(zc, TrainConfig(context_noise_std=0.3), np.random.default_rng(3), 2)
+    np.testing.assert_array_equal(jc[:, 2], 1.0)
+    np.testing.assert_array_equal(jc[:, :2], jittered)
     with pytest.raises(ConfigError, match="context_noise_std"):
         TrainConfig(context_noise_std=-1.0)
 
@@ -398,6 +403,25 @@ def test_cli_train_then_resume_equals_one_longer_run(
     log = [json.loads(x) for x in (tmp_path / "a.log.jsonl").read_text().splitlines()]
     assert [x["epoch"] for x in log] == [1, 2, 3]
     assert "held-out one-step error" in capsys.readouterr().out
+
+
+def test_cli_context_constant_trains_and_generates(manifest: Path, tmp_path: Path) -> None:
+    from affectmotion.generate.agent import Agent
+
+    out = tmp_path / "cc.npz"
+    args = ["train", "--corpus", str(manifest), "--config", "small", "--quiet", "--out", str(out)]
+    args += ["--hidden", "8", "--factors", "4", "--epochs", "2", "--context-constant"]
+    assert main([*args, "--context-noise", "0.3"]) == 0
+    ck = load_checkpoint(out)
+    assert ck.context.constant and ck.model.config.n_context == 3
+    assert ck.model.params["Wy"].shape[0] == 3  # one more gate row: the gates' constant part
+    assert ck.config["model"]["context_constant"] is True
+    np.testing.assert_array_equal(next(iter(ck.seeds.values())).context.shape[1:], (2,))
+    agent = Agent(ck, rng=1)
+    poses = [agent.step(-1.0, 0.5) for _ in range(8)]
+    assert all(np.isfinite(p.rotations).all() for p in poses)
+    assert main(["train", "--out", str(out), "--resume", "--epochs", "3", "--quiet"]) == 0
+    assert load_checkpoint(out).context.constant
 
 
 def test_cli_phases_train_on_every_phase_and_resume(data_root: Path, tmp_path: Path) -> None:

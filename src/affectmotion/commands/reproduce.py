@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from affectmotion.commands.argtypes import positive_float, positive_int
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -24,8 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="checkpoint for V.B, trained longer as in the paper (default: --model)",
     )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--clips-per-zone", type=int, default=3)
-    p.add_argument("--seconds", type=float, default=8.0, help="length of generated clips")
+    p.add_argument("--clips-per-zone", type=positive_int, default=3)
+    p.add_argument("--seconds", type=positive_float, default=8.0, help="length of generated clips")
     p.add_argument("--no-study", action="store_true", help="skip rendering the study kit")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=run)

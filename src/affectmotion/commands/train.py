@@ -3,7 +3,7 @@
     affectmotion train --corpus bandai-walk --data DIR --out model.npz [--config paper]
         [--epochs N] [--hidden 400 --factors 300 --order 6 --cd-steps k] [--resume]
         [--seed S] [--device cpu|cuda] [--fps 30] [--holdout auto|none|PATTERN...]
-        [--balance/--no-balance] [--phases]
+        [--balance/--no-balance] [--phases] [--context-constant]
 
 Settings come from a TOML config (``paper`` by default, ``small`` for smoke runs, or a file);
 flags override it. The model file is a checkpoint written every ``checkpoint_every`` epochs;
@@ -34,6 +34,7 @@ _OVERRIDES = {
     "factors": ("model", "n_factors"),
     "order": ("model", "order"),
     "learn_R": ("model", "learn_R"),
+    "context_constant": ("model", "context_constant"),
     "features": ("model", "n_features"),
     "epochs": ("train", "epochs"),
     "cd_steps": ("train", "cd_steps"),
@@ -163,7 +164,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         seed = int(args.seed if args.seed is not None else 0)
         corpus = args.corpus
         names = tuple(run.data.get("context", ["valence", "arousal"]))
-        coding = ContextCoding(names=names)
+        coding = ContextCoding(names=names, constant=bool(run.model.get("context_constant", False)))
         t0 = time.perf_counter()
         clips = _load_clips(corpus, args.data, run.data, progress)
         order = int(run.model.get("order", 6))
@@ -171,7 +172,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         rng = np.random.default_rng(seed)
         mcfg = FCRBMConfig(
             n_visible=prep.train.n_visible,
-            n_context=coding.n_dims,
+            n_context=coding.n_inputs,
             n_hidden=int(run.model.get("n_hidden", 400)),
             n_factors=int(run.model.get("n_factors", 300)),
             order=order,
@@ -266,6 +267,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="learn features y = z R instead of y = z",
     )
     p.add_argument("--features", type=_positive_int, default=None, help="Fy with --learn-R")
+    p.add_argument(
+        "--context-constant",
+        dest="context_constant",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="append a context unit fixed at 1, so the factor gates are affine in the affect "
+        "instead of proportional to it (beyond the paper; default off)",
+    )
     p.add_argument(
         "--past-noise",
         dest="past_noise",

@@ -404,7 +404,7 @@ def train_crbm_baseline(
     tcfg = _train_config(checkpoint, epochs)
     ccfg = CRBMConfig(
         n_visible=train.n_visible,
-        n_context=checkpoint.context.n_dims,
+        n_context=checkpoint.context.n_inputs,
         n_hidden=int(checkpoint.model.n_hidden),
         order=int(checkpoint.model.order),
     )

@@ -69,7 +69,7 @@ class LinearAR:
         N = data.order if order is None else int(order)
         if data.order != N:
             raise ValueError(f"data has order {data.order}, asked for {N}")
-        D, L = data.n_visible, data.coding.n_dims
+        D, L = data.n_visible, data.coding.n_inputs
         k = N * D + L + 1
         xtx = np.zeros((k, k))
         xty = np.zeros((k, D))

@@ -99,7 +99,7 @@ class TrainConfig:
         return cls(**dict(d))
 
 
-MODEL_KEYS = ("n_hidden", "n_factors", "order", "learn_R", "n_features")
+MODEL_KEYS = ("n_hidden", "n_factors", "order", "learn_R", "n_features", "context_constant")
 DATA_KEYS = ("fps", "holdout", "context", "seeds_per_zone", "phases")
 
 
@@ -176,7 +176,7 @@ class TrainingSet:
         self.zones = [None if zn is None else str(zn) for zn in zones]
         self.order = int(order)
         self.coding = coding
-        if self.rows.ndim != 2 or self.z.shape != (len(self.rows), coding.n_dims):
+        if self.rows.ndim != 2 or self.z.shape != (len(self.rows), coding.n_inputs):
             raise ValueError("rows must be (T, D) and z (T, L)")
         valid, clip_of = [], []
         for i in range(len(self.names)):
@@ -321,13 +321,19 @@ def training_past(past: np.ndarray, cfg: TrainConfig, rng: np.random.Generator) 
     return past
 
 
-def training_context(z: np.ndarray, cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
+def training_context(
+    z: np.ndarray, cfg: TrainConfig, rng: np.random.Generator, n_values: int | None = None
+) -> np.ndarray:
     """A batch's contexts ``(B, L)`` as training sees them: ``context_noise_std`` of Gaussian
-    noise on each window's values (nothing drawn when it is 0)."""
+    noise on each window's first ``n_values`` columns, the affect values (default all; a
+    constant unit after them stays 1). Nothing is drawn when the std is 0."""
     if not cfg.context_noise_std:
         return z
-    noise = rng.standard_normal(z.shape, dtype=np.float32)
-    return z + np.float32(cfg.context_noise_std) * noise
+    k = z.shape[1] if n_values is None else int(n_values)
+    noise = rng.standard_normal((len(z), k), dtype=np.float32)
+    out = z.copy()
+    out[:, :k] += np.float32(cfg.context_noise_std) * noise
+    return out
 
 
 def one_step_error(
@@ -541,7 +547,7 @@ class Trainer:
                     idx = self.order[self.batch * B : (self.batch + 1) * B]
                     v, p, z = data.batch(idx)
                     p = training_past(p, cfg, self.rng)
-                    z = training_context(z, cfg, self.rng)
+                    z = training_context(z, cfg, self.rng, data.coding.n_dims)
                     with np.errstate(over="ignore", invalid="ignore"):  # the guard checks
                         res = self.model.cd_statistics(
                             xp.asarray(v), xp.asarray(p), xp.asarray(z), self.rng, cfg.cd_steps
