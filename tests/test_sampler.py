@@ -256,24 +256,8 @@ def trained(data_root: Path, request, tmp_path_factory):
         return trained_checkpoint(data_root, cache_dir(request, tmp_path_factory)), False
 
 
-# Measured on the shipped model (600 epochs on bandai-walk, see its model card): over these
-# 300-frame runs the unrecorded zone HVLA and the (-1.5, -1.5) corner slow to a standstill or
-# freeze, LVLA's stillest second is at 0.09 of the training pose variance (the recorded LVLA
-# takes: 0.16), the (+1.5, +1.5) exaggeration swings a limb out of the 3x box; both ramps tested
-# change faster than the data ever does or do not reach the new speed in 2 s.
-PRETRAINED_KNOWN_FAILURES = {
-    "test_free_runs_stay_bounded_and_keep_walking[HVLA]",
-    "test_free_runs_stay_bounded_and_keep_walking[LVLA]",
-    "test_free_runs_stay_bounded_and_keep_walking[corner++]",
-    "test_free_runs_stay_bounded_and_keep_walking[corner--]",
-    "test_transitions_are_smooth_and_reach_the_new_speed[pair0]",
-    "test_transitions_are_smooth_and_reach_the_new_speed[pair1]",
-}
-PRETRAINED_LIMIT = (
-    "a measured limit of the shipped pretrained model (model card, 'Known limits'): the "
-    "unrecorded HVLA zone, LVLA and two of the +-1.5 corners fail the stability checks, and its "
-    "ramps change faster than the recordings"
-)
+# The shipped model passes every one of these checks (its model card has the 10-minute figures);
+# a model that stops passing them is a regression, not a known limit.
 
 
 @pytest.fixture
@@ -281,8 +265,6 @@ def quality_model(trained, request):
     ckpt, proper = trained
     if not proper:
         request.applymarker(pytest.mark.xfail(reason=SMALL_MODEL_LIMIT, strict=False))
-    elif request.node.name in PRETRAINED_KNOWN_FAILURES:
-        request.applymarker(pytest.mark.xfail(reason=PRETRAINED_LIMIT, strict=False))
     return ckpt
 
 
