@@ -121,3 +121,41 @@ def test_crbm_baseline_is_trained_saved_and_reused(tiny_model, tmp_path, data_ro
     argv = [*common, "--baselines", "", "--crbm", str(out / "crbm.npz"), "--out", str(out2)]
     assert main(argv) == 0
     assert _report(out2)["sets"][2] == r["sets"][2]  # same CRBM, same seed: same scores
+
+
+def _model_card_figures() -> dict:
+    """The bandai-walk card's evaluation row for the shipped model and its Fréchet distance."""
+    import re
+
+    from affectmotion.pretrained import default_model_path
+
+    card = (default_model_path().parent / "MODEL_CARD.md").read_text(encoding="utf-8")
+    bandai = card.split("# Model card: `fcrbm-moda-positions.npz`")[0]
+    row = next(
+        line for line in bandai.splitlines() if line.startswith("| **generated (this model)")
+    )
+    cells = [float(c.strip(" *")) for c in row.strip("|").split("|")[1:]]
+    fid = re.search(r"Fréchet distance in the recogniser's feature space[^:]*: ([\d.]+)", bandai)
+    keys = ("zone", "valence_bal", "valence_rho", "arousal_bal", "arousal_rho", "foot_skating")
+    return dict(zip(keys, cells, strict=True)) | {"fid": float(fid.group(1))}
+
+
+def test_the_model_card_figures_are_what_evaluate_gives(tmp_path, data_root):
+    """Issue 8: the shipped model's card quotes `affectmotion evaluate ... --seed 0` exactly."""
+    card = _model_card_figures()
+    args = ["evaluate", "--corpus", "bandai-walk", "--data", str(data_root), "--seed", "0"]
+    assert main([*args, "--out", str(tmp_path), "--quiet"]) == 0
+    gen = next(s for s in _report(tmp_path)["sets"] if s["name"] == "generated")
+    got = {
+        "zone": gen["affect"]["zone"]["accuracy"],
+        "valence_bal": gen["affect"]["valence"]["balanced_accuracy"],
+        "valence_rho": gen["affect"]["valence"]["spearman"],
+        "arousal_bal": gen["affect"]["arousal"]["balanced_accuracy"],
+        "arousal_rho": gen["affect"]["arousal"]["spearman"],
+        "foot_skating": gen["foot_skating"]["ratio"],
+        "fid": gen["overall"]["fid"],
+    }
+    for key, quoted in card.items():
+        # the card rounds to 2 or 3 decimals (FID to 1); a different BLAS may move a sample
+        tol = 0.05 * quoted if key == "fid" else 0.015
+        assert abs(got[key] - quoted) <= tol, f"{key}: evaluate gives {got[key]:.3f}, card {quoted}"
