@@ -163,6 +163,8 @@ def test_bad_files_give_checkpoint_errors_naming_the_file(real: dict, tmp_path: 
         "badclass.npz": rewrite_meta(
             good, lambda m: m["representation"].__setitem__("class", "os:system")
         ),
+        "constant.npz": rewrite_meta(good, lambda m: m["context"].update(constant=True)),
+        "nocontext.npz": rewrite_meta(good, lambda m: m.pop("context")),
     }
     for name, content in cases.items():
         if content is not None:
@@ -182,6 +184,8 @@ def test_bad_files_give_checkpoint_errors_naming_the_file(real: dict, tmp_path: 
         "other.npz": "format is not",
         "badkind.npz": "unknown model kind 'gan'",
         "badclass.npz": "refusing to load class 'os:system'",
+        "constant.npz": "takes 2 context units but its coding gives 3",
+        "nocontext.npz": "damaged context record",
     }
     for name, message in expected.items():
         with pytest.raises(CheckpointError) as info:

@@ -300,11 +300,22 @@ def load_checkpoint(path: str | Path, backend: Backend | None = None) -> Checkpo
             extra=dict(tmeta.get("extra", {})),
             finished=bool(tmeta.get("finished", False)),
         )
+    try:
+        context = ContextCoding.from_dict(meta["context"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: damaged context record: {exc}") from exc
+    n_context = getattr(model.config, "n_context", context.n_inputs)
+    if n_context != context.n_inputs:
+        raise CheckpointError(
+            f"{path}: the model takes {n_context} context units but its coding gives "
+            f"{context.n_inputs} ({', '.join(context.names)}"
+            f"{' and a constant unit' if context.constant else ''})"
+        )
     return Checkpoint(
         model=model,
         representation=representation,
         seeds=seeds,
-        context=ContextCoding.from_dict(meta["context"]),
+        context=context,
         config=dict(meta.get("config") or {}),
         meta=dict(meta.get("meta") or {}),
         train_state=train_state,
