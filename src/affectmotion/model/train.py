@@ -448,7 +448,7 @@ class Trainer:
         }
 
     def _checkpoint(self, model: Any, state: TrainState, history: list[dict]) -> Checkpoint:
-        base = self.template or Checkpoint(model=model)
+        base = self.template or Checkpoint(model=model, context=self.data.coding)
         meta = {**base.meta, "history": history}
         config = {**base.config, "train": self.config.to_dict()}
         return replace(base, model=model, train_state=state, meta=meta, config=config)
