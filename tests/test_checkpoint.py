@@ -201,16 +201,19 @@ def test_seed_set_checks_shapes() -> None:
         SeedSet(np.zeros((6, 3)), np.zeros((6, 2)))
 
 
-@pytest.mark.parametrize("name", ["bandai-walk", "moda-positions"])
-def test_shipped_models_are_complete_checkpoints(name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "epochs"), [("bandai-walk", 600), ("bandai-walk-2000", 2000), ("moda-positions", 600)]
+)
+def test_shipped_models_are_complete_checkpoints(name: str, epochs: int) -> None:
     from affectmotion.model.train import TrainConfig
     from affectmotion.pretrained import model_path
 
     ck = load_checkpoint(model_path(name))
-    assert ck.meta["corpus"] == name and ck.train_state is None
+    assert ck.meta["corpus"] == name.removesuffix("-2000") and ck.train_state is None
     # its training settings are today's (resume, evaluate --holdout-zone and the CRBM baseline
     # read them back)
     cfg = TrainConfig.from_dict(ck.config["train"])
-    assert cfg.epochs == len(ck.history) == 600
+    assert cfg.epochs == len(ck.history) == epochs
+    assert ck.context.constant and ck.model.config.n_context == 3
     assert ck.representation.n_dims_ == ck.model.n_visible
     assert set(ck.seeds) == set(ck.meta["zone_frames"])

@@ -14,10 +14,10 @@ from affectmotion.mocap.bvh import read_bvh
 def test_reproduce_paper_writes_every_section(data_root: Path, tmp_path: Path) -> None:
     out = tmp_path / "repro"
     args = ["reproduce", "paper", "--data", str(data_root), "--out", str(out), "--quiet"]
-    more = ["--clips-per-zone", "2", "--seconds", "4", "--transition-model", "bandai-walk"]
-    assert main([*args, *more]) == 0
+    assert main([*args, "--clips-per-zone", "2", "--seconds", "4"]) == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["transition_model"].endswith("fcrbm-bandai-walk.npz")
+    assert report["model"].endswith("fcrbm-bandai-walk.npz")
+    assert report["transition_model"].endswith("fcrbm-bandai-walk-2000.npz")  # the paper's V.B
     zones = {z["zone"] for z in report["V.A"]}
     assert {"HVHA", "NVNA", "LVLA", "HVLA"} <= zones
     assert len(report["V.B"]) == 4
@@ -47,6 +47,8 @@ def test_reproduce_paper_writes_every_section(data_root: Path, tmp_path: Path) -
     for heading in ("V.A Expressivity", "V.B Transitions", "V.C Extrapolation", "V.D Validation"):
         assert heading in md
     assert "Cronbach's alpha 0.89" in md  # the paper's figure stands next to ours
+    vb = md.split("## V.B Transitions")[1].split("## V.C")[0]
+    assert "fcrbm-bandai-walk-2000.npz" in vb  # the report says which model made V.B
 
 
 def test_reproduce_refuses_bad_arguments(tmp_path: Path, capsys) -> None:

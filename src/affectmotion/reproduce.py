@@ -27,7 +27,7 @@ from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.generate import constant, generate, generation_motions, transition, write_motion
 from affectmotion.generate.quality import per_second_variance, walking_speed
 from affectmotion.model.checkpoint import load_checkpoint
-from affectmotion.pretrained import resolve_model
+from affectmotion.pretrained import LONG_TRAINED, resolve_model
 from affectmotion.render import RenderClip, render_clips, render_strip
 from affectmotion.study import stats
 
@@ -79,8 +79,9 @@ def reproduce_paper(
     transition_model: str | Path | None = None,
 ) -> dict:
     """Run Section V and write ``report.json``, ``report.md`` and the files they refer to.
-    ``transition_model`` (default: ``model``) is the checkpoint for V.B, which the paper
-    trained longer (2000 epochs)."""
+    ``transition_model`` is the checkpoint for V.B, which the paper trained longer (2000
+    epochs): by default the shipped 2000-epoch model when ``model`` is not given, else
+    ``model``."""
     check_clips_per_zone(clips_per_zone)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -94,6 +95,8 @@ def reproduce_paper(
     rec = ref.recogniser
     report: dict = {"model": str(model_path), "seed": seed, "paper": PAPER}
     trans_ckpt = ckpt
+    if transition_model is None and model is None:
+        transition_model = LONG_TRAINED
     if transition_model is not None:
         trans_path = resolve_model(transition_model)
         trans_ckpt = load_checkpoint(trans_path)
@@ -302,6 +305,8 @@ def _markdown(r: dict) -> str:
         "",
         "## V.B Transitions",
         f"Paper: {r['paper']['V.B']}.",
+        "",
+        f"Model: `{r.get('transition_model', r['model'])}`.",
         "",
     ]
     lines += [

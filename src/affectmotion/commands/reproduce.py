@@ -23,7 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--transition-model",
         default=None,
-        help="checkpoint for V.B, trained longer as in the paper (default: --model)",
+        help="checkpoint for V.B, trained longer as in the paper (default: the shipped "
+        "2000-epoch model bandai-walk-2000 without --model, else --model)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--clips-per-zone", type=positive_int, default=3)

@@ -9,9 +9,12 @@ from affectmotion.errors import AffectMotionError
 
 MODELS = {
     "bandai-walk": "fcrbm-bandai-walk.npz",
+    "bandai-walk-2000": "fcrbm-bandai-walk-2000.npz",
     "moda-positions": "fcrbm-moda-positions.npz",
 }
 DEFAULT = "bandai-walk"
+# the default model's training continued to 2000 epochs, as the paper trained for transitions
+LONG_TRAINED = "bandai-walk-2000"
 
 
 def model_path(name: str = DEFAULT) -> Path:
@@ -36,7 +39,8 @@ def default_model_path() -> Path:
 
 def resolve_model(arg: str | Path | None) -> Path:
     """A ``--model`` argument as a checkpoint path: None for the default, the name of a shipped
-    model (``bandai-walk``, ``moda-positions``) when no file of that name exists, else a path."""
+    model (``bandai-walk``, ``bandai-walk-2000``, ``moda-positions``) when no file of that name
+    exists, else a path."""
     if arg is None or str(arg) == "":
         return default_model_path()
     path = Path(arg)
