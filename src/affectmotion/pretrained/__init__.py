@@ -13,7 +13,8 @@ MODELS = {
     "moda-positions": "fcrbm-moda-positions.npz",
 }
 DEFAULT = "bandai-walk"
-# the default model's training continued to 2000 epochs, as the paper trained for transitions
+# a bandai-walk model trained to 2000 epochs, as the paper trained for transitions (V.B); its
+# recipe is the default's with the paper's past noise 1 (model card)
 LONG_TRAINED = "bandai-walk-2000"
 
 
