@@ -304,7 +304,7 @@ def load_checkpoint(path: str | Path, backend: Backend | None = None) -> Checkpo
         context = ContextCoding.from_dict(meta["context"])
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: damaged context record: {exc}") from exc
-    n_context = getattr(model.config, "n_context", context.n_inputs)
+    n_context = model.config.n_context
     if n_context != context.n_inputs:
         raise CheckpointError(
             f"{path}: the model takes {n_context} context units but its coding gives "
