@@ -461,9 +461,11 @@ def main() -> int:
     trained = None
     if args.model:
         # the checkpoint's own representation and held-out clips; no models trained here
+        from affectmotion.corpus.tempo import label_like
         from affectmotion.model.checkpoint import load_checkpoint
 
         ckpt = load_checkpoint(args.model)
+        label_like(ckpt, clips)
         trained = {f"checkpoint ({len(ckpt.history)} ep)": ckpt.model}
         prep = prepare_data(
             clips,

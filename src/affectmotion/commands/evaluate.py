@@ -145,6 +145,7 @@ def cmd_files(args: argparse.Namespace) -> int:
 
 
 def cmd_model(args: argparse.Namespace) -> int:
+    from affectmotion.corpus.tempo import label_like
     from affectmotion.evaluate import generation as G
     from affectmotion.evaluate.protocol import featurise, score_clips, score_recorded
     from affectmotion.model.checkpoint import load_checkpoint
@@ -158,6 +159,7 @@ def cmd_model(args: argparse.Namespace) -> int:
     corpus = args.corpus or ckpt.meta.get("corpus") or DEFAULT_CORPUS
     fps = float(getattr(ckpt.representation, "fps_", 30.0))
     ref_clips, ref = _reference(args, corpus, fps, rng)
+    label_like(ckpt, ref_clips)  # a tempo model's training set needs its clips' tempo
     baselines = [b for b in (args.baselines or "").split(",") if b]
     for b in baselines:
         if b not in ALL_BASELINES:

@@ -72,8 +72,12 @@ def _model_path(args: argparse.Namespace) -> Path:
     return resolve_model(args.model)
 
 
-def build_schedule(args: argparse.Namespace, names: tuple[str, ...], fps: float) -> tuple:
-    """(Schedule over the model's context names, number of frames) from the arguments."""
+def build_schedule(
+    args: argparse.Namespace, names: tuple[str, ...], fps: float, implied: tuple[str, ...] = ()
+) -> tuple:
+    """(Schedule over the model's context names, number of frames) from the arguments; an
+    ``implied`` dimension (tempo) the arguments do not give is left out of the schedule, for
+    generation to take from the affect."""
     from affectmotion.generate.schedule import Schedule, read_schedule, transition
 
     extra = _extra_context(args.context)
@@ -93,13 +97,15 @@ def build_schedule(args: argparse.Namespace, names: tuple[str, ...], fps: float)
             )
         sched = read_schedule(args.schedule)
         n = args.frames if args.frames is not None else sched.length
-        return sched.select(names, extra), n
+        keep = [nm for nm in names if nm not in implied or nm in extra or nm in sched.names]
+        return sched.select(keep, extra), n
     if args.valence is None or args.arousal is None:
         raise ConfigError("give --valence and --arousal (or --schedule FILE.csv)")
     if args.frames is None:
         raise ConfigError("give --frames N (how many frames to generate)")
     n = int(args.frames)
     base = {"valence": args.valence, "arousal": args.arousal, **extra}
+    names = tuple(nm for nm in names if nm in base or nm not in implied)
     missing = [nm for nm in names if nm not in base]
     if missing:
         raise ConfigError(
@@ -138,7 +144,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
     if rep is None and fmt != "npy":
         raise ConfigError(f"{path} has no representation: only --format npy is possible")
     names = tuple(ckpt.context.names)
-    schedule, n_frames = build_schedule(args, names, fps)
+    schedule, n_frames = build_schedule(args, names, fps, tuple(ckpt.context.implied))
     seed_motion = None
     if args.seed_clip:
         seed_motion = _read_clip(args.seed_clip)

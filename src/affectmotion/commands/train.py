@@ -51,14 +51,33 @@ _OVERRIDES = {
 }
 
 
-def _load_clips(corpus: str, data: str | None, options: dict, progress: bool) -> list:
-    """The corpus at the run's fps; with ``phases``, every phase of a faster recording."""
+def _load_clips(corpus: str, data: str | None, options: dict, progress: bool) -> tuple:
+    """The corpus at the run's fps (with ``phases``, every phase of a faster recording), and
+    with ``tempo`` among the context labels every clip labelled with its tempo and the tempo's
+    scale (else None)."""
     from affectmotion.corpus import load_corpus, phase_shifted
+    from affectmotion.corpus.tempo import TEMPO, add_tempo
 
     fps = float(options.get("fps", 30.0))
     if options.get("phases"):
-        return phase_shifted(load_corpus(corpus, data, fps=None, progress=progress), fps)
-    return load_corpus(corpus, data, fps=fps, progress=progress)
+        clips = phase_shifted(load_corpus(corpus, data, fps=None, progress=progress), fps)
+    else:
+        clips = load_corpus(corpus, data, fps=fps, progress=progress)
+    scale = add_tempo(clips) if TEMPO in options.get("context", ()) else None
+    return clips, scale
+
+
+def _with_tempo(coding: Any, clips: list, train_clips: list[str], scale: Any, meta: dict) -> Any:
+    """The coding with the tempo implied by the training clips' zones, and the speed scale in
+    ``meta``; the coding unchanged without a tempo dimension."""
+    from affectmotion.corpus.tempo import TEMPO, tempo_table
+
+    if scale is None:
+        return coding
+    names = set(train_clips)
+    meta["tempo_scale"] = scale.to_dict()
+    implied = {**coding.implied, TEMPO: tempo_table([c for c in clips if c.name in names])}
+    return dataclasses.replace(coding, implied=implied)
 
 
 def _explicit(args: argparse.Namespace) -> dict[tuple[str, str], Any]:
@@ -135,7 +154,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             )
         seed = int(stored.get("seed", 0))
         coding = ckpt.context
-        clips = _load_clips(corpus, args.data, run.data, False)
+        clips, _scale = _load_clips(corpus, args.data, run.data, False)
         heldout_names = list(ckpt.meta.get("heldout_clips", []))
         prep = prepare_data(
             clips,
@@ -166,7 +185,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         names = tuple(run.data.get("context", ["valence", "arousal"]))
         coding = ContextCoding(names=names, constant=bool(run.model.get("context_constant", False)))
         t0 = time.perf_counter()
-        clips = _load_clips(corpus, args.data, run.data, progress)
+        clips, scale = _load_clips(corpus, args.data, run.data, progress)
         order = int(run.model.get("order", 6))
         prep = prepare_data(clips, coding, order, holdout=run.data.get("holdout", ["auto"]))
         rng = np.random.default_rng(seed)
@@ -181,20 +200,22 @@ def cmd_train(args: argparse.Namespace) -> int:
         )
         model = FCRBM.init(mcfg, rng, backend)
         seeds = prep.train.seed_windows(int(run.data.get("seeds_per_zone", 16)))
+        meta = {
+            "corpus": corpus,
+            "train_clips": prep.train_clips,
+            "heldout_clips": prep.heldout_clips,
+            "unlabelled_clips": prep.unlabelled,
+            "zone_frames": prep.train.zone_counts(),
+        }
+        coding = _with_tempo(coding, clips, prep.train_clips, scale, meta)
+        meta["prepare_seconds"] = time.perf_counter() - t0
         template = Checkpoint(
             model=model,
             representation=prep.representation,
             seeds=seeds,
             context=coding,
             config={**run.to_dict(), "seed": seed},
-            meta={
-                "corpus": corpus,
-                "train_clips": prep.train_clips,
-                "heldout_clips": prep.heldout_clips,
-                "unlabelled_clips": prep.unlabelled,
-                "zone_frames": prep.train.zone_counts(),
-                "prepare_seconds": time.perf_counter() - t0,
-            },
+            meta=meta,
         )
         state = None
         # the Trainer continues with the generator that initialised the weights
@@ -322,7 +343,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="+",
         metavar="LABEL",
         default=None,
-        help="context labels (default: valence arousal)",
+        help="context labels (default: valence arousal); 'tempo' adds each clip's walking "
+        "speed, which generation then takes from the affect unless it is given (beyond the "
+        "paper)",
     )
     p.add_argument(
         "--balance",

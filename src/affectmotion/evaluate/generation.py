@@ -53,7 +53,8 @@ class GeneratedClip:
 
 
 def _context_values(checkpoint: Any, valence: np.ndarray, arousal: np.ndarray) -> np.ndarray:
-    """Public context ``(..., L)`` with valence/arousal set and any other dimension at 0."""
+    """Public context ``(..., L)`` with valence/arousal set, implied dimensions (tempo) from
+    their tables and any other dimension at 0."""
     names = list(checkpoint.context.names)
     for need in ("valence", "arousal"):
         if need not in names:
@@ -61,10 +62,12 @@ def _context_values(checkpoint: Any, valence: np.ndarray, arousal: np.ndarray) -
                 f"the model's context ({', '.join(names)}) has no {need!r}: it cannot be "
                 "evaluated for affect"
             )
-    out = np.zeros((*np.shape(valence), len(names)), dtype=np.float32)
-    out[..., names.index("valence")] = valence
-    out[..., names.index("arousal")] = arousal
-    return out
+    coding = checkpoint.context
+    given = coding.commanded
+    out = np.zeros((*np.shape(valence), len(given)), dtype=np.float32)
+    out[..., given.index("valence")] = valence
+    out[..., given.index("arousal")] = arousal
+    return coding.complete(out, given)
 
 
 def _va(checkpoint: Any, values: np.ndarray) -> np.ndarray:

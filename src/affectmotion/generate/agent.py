@@ -376,6 +376,8 @@ class Crowd:
     def _values(self, values: Any) -> np.ndarray:
         v = np.asarray(values, dtype=np.float32)
         n = len(self)
+        if self.coding.implied and v.shape[-1:] == (len(self.coding.commanded),):
+            v = self.coding.complete(v, self.coding.commanded)  # implied dimensions (tempo)
         if v.ndim == 1 and v.shape == (self.L,):
             v = np.broadcast_to(v, (n, self.L))
         if v.shape != (n, self.L):
@@ -464,17 +466,18 @@ class Crowd:
 
     def step(self, valence: Any, arousal: Any, *extra: Any) -> Poses:
         """Advance every agent one frame; each argument is one number for all agents or one
-        per agent (extra context dimensions follow in the checkpoint's order)."""
+        per agent (extra context dimensions follow in the checkpoint's order; implied ones,
+        such as tempo, may be left out)."""
         n = len(self)
         cols = [
             np.broadcast_to(np.asarray(x, np.float32), (n,)) for x in (valence, arousal, *extra)
         ]
-        if len(cols) != self.L:
+        if len(cols) not in (self.L, len(self.coding.commanded)):
             raise ConfigError(
                 f"this model's context has {self.L} dimensions ({', '.join(self.names)}), "
                 f"got {len(cols)} values"
             )
-        return self.step_context(np.stack(cols, axis=1) if n else np.zeros((0, self.L)))
+        return self.step_context(np.stack(cols, axis=1) if n else np.zeros((0, len(cols))))
 
     # -- what was generated -------------------------------------------------------------------
     def rows(self, index: int) -> np.ndarray:

@@ -494,14 +494,20 @@ def context_array(
     checkpoint: Any, schedule: Schedule | np.ndarray, n_frames: int | None, count: int
 ) -> np.ndarray:
     """Public context ``(count, T, L)`` from a Schedule (matched to the checkpoint's context
-    names) or an array ``(T, L)`` / ``(count, T, L)``."""
-    names = tuple(checkpoint.context.names)
+    names) or an array ``(T, L)`` / ``(count, T, L)``. Implied dimensions (tempo) the schedule
+    leaves out, or all of them in an array of the other dimensions only, come from their
+    tables."""
+    coding = checkpoint.context
+    names = tuple(coding.names)
     if isinstance(schedule, Schedule):
-        values = schedule.select(names).values(n_frames)
+        given = [n for n in names if n in schedule.names or n not in coding.implied]
+        values = coding.complete(schedule.select(given).values(n_frames), given)
     else:
         values = np.asarray(schedule, dtype=_F32)
         if n_frames is not None and values.shape[-2:-1] != (n_frames,):
             raise ConfigError(f"context array has {values.shape[-2]} frames, asked for {n_frames}")
+        if coding.implied and values.shape[-1:] == (len(coding.commanded),):
+            values = coding.complete(values, coding.commanded)
     if values.shape[-1:] != (len(names),):
         raise ConfigError(
             f"the context needs {len(names)} values per frame ({', '.join(names)}), "

@@ -9,12 +9,17 @@ factor gates ``y Wy`` are linear in ``z``, so without it every gate is proportio
 distance from ``z = 0``: along the diagonal LVLA's interactions are exactly a third of HVHA's
 (``z = (1, 1)`` against ``(3, 3)``), which is why the low states come out weak. The constant
 unit makes the gates affine, so each state can have interactions of its own strength.
+
+An *implied* dimension (beyond the paper; ``tempo`` is the one the project trains) is a context
+unit the training clips carry a measured value for, but a caller need not give: when it is left
+out, its value comes from an :class:`AffectTable` of the training zones' means, interpolated in
+valence and arousal. Giving it explicitly overrides the table.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -23,14 +28,101 @@ from affectmotion.errors import ConfigError
 DEFAULT_OFFSET = 2.0
 
 
+LEVELS = (-1.0, 0.0, 1.0)  # the zone grid's valence and arousal levels
+
+
+def _segment(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Grid segment (0: [-1, 0], 1: [0, 1]) and position in it; outside [-1, 1] the end
+    segment goes on (the position is then below 0 or above 1: linear extrapolation)."""
+    i = np.clip(np.floor(x + 1.0), 0, 1).astype(np.intp)
+    return i, x + 1.0 - i
+
+
+@dataclass(frozen=True)
+class AffectTable:
+    """A value per affect zone on the 3 x 3 grid (rows valence -1, 0, 1; columns arousal -1, 0,
+    1), read anywhere by bilinear interpolation, extrapolated linearly beyond +-1 and kept within
+    ``[lo, hi]`` (the range of values the model was trained on, so that an exaggerated state
+    does not ask for a tempo no clip had). Where every row rises with arousal, so does the table
+    at every valence, extrapolation included (up to the bounds)."""
+
+    values: tuple[tuple[float, float, float], ...]
+    lo: float = -np.inf
+    hi: float = np.inf
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.values, dtype=np.float64)
+        if t.shape != (3, 3) or not np.all(np.isfinite(t)):
+            raise ConfigError(f"an affect table is 3 x 3 finite numbers, got {self.values!r}")
+        if not float(self.lo) <= t.min() <= t.max() <= float(self.hi):
+            raise ConfigError(f"affect table bounds [{self.lo}, {self.hi}] exclude its values")
+        object.__setattr__(self, "values", tuple(tuple(float(x) for x in r) for r in t))
+        object.__setattr__(self, "lo", float(self.lo))
+        object.__setattr__(self, "hi", float(self.hi))
+
+    def to_dict(self) -> dict:
+        out: dict = {"values": [list(r) for r in self.values]}
+        for k in ("lo", "hi"):
+            if np.isfinite(getattr(self, k)):
+                out[k] = getattr(self, k)
+        return out
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> AffectTable:
+        return cls(
+            tuple(map(tuple, d["values"])),
+            float(d.get("lo", -np.inf)),
+            float(d.get("hi", np.inf)),
+        )
+
+    @classmethod
+    def from_zone_means(
+        cls, means: Mapping[tuple[int, int], float], lo: float = -np.inf, hi: float = np.inf
+    ) -> AffectTable:
+        """From the means of the zones that have data, keyed by (valence, arousal) level in
+        {-1, 0, 1}; a zone without data gets the additive fit's value (its valence row's and
+        arousal column's effects estimated from the zones that have data)."""
+        t = np.full((3, 3), np.nan)
+        for (v, a), x in means.items():
+            t[int(v) + 1, int(a) + 1] = float(x)
+        have = np.isfinite(t)
+        if have.sum() < 5 or not have.any(axis=0).all() or not have.any(axis=1).all():
+            raise ConfigError(
+                "an affect table needs data in every valence row and arousal column and in at "
+                f"least 5 zones, got {int(have.sum())} zones"
+            )
+        # additive model t[i, j] = r_i + c_j, least squares over the zones that have data
+        rows, cols = np.nonzero(have)
+        X = np.zeros((len(rows), 6))
+        X[np.arange(len(rows)), rows] = 1.0
+        X[np.arange(len(rows)), 3 + cols] = 1.0
+        coef = np.linalg.lstsq(X, t[rows, cols], rcond=None)[0]
+        fit = coef[:3, None] + coef[None, 3:]
+        return cls(tuple(map(tuple, np.clip(np.where(have, t, fit), lo, hi))), lo, hi)
+
+    def __call__(self, valence: np.ndarray | float, arousal: np.ndarray | float) -> np.ndarray:
+        t = np.asarray(self.values)
+        i, s = _segment(np.asarray(valence, dtype=np.float64))
+        j, u = _segment(np.asarray(arousal, dtype=np.float64))
+        out = (
+            (1 - s) * (1 - u) * t[i, j]
+            + s * (1 - u) * t[i + 1, j]
+            + (1 - s) * u * t[i, j + 1]
+            + s * u * t[i + 1, j + 1]
+        )
+        return np.clip(out, self.lo, self.hi)
+
+
 @dataclass(frozen=True)
 class ContextCoding:
-    """Names of the context dimensions, the offset that maps public values to model inputs, and
-    whether the model input ends with a constant unit."""
+    """Names of the context dimensions, the offset that maps public values to model inputs,
+    whether the model input ends with a constant unit, and the dimensions implied by valence and
+    arousal when a caller leaves them out (name -> table)."""
 
     names: tuple[str, ...] = ("valence", "arousal")
     offset: float = DEFAULT_OFFSET
     constant: bool = False
+    implied: Mapping[str, AffectTable] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "names", tuple(str(n) for n in self.names))
@@ -38,6 +130,17 @@ class ContextCoding:
             raise ConfigError("the context needs at least one dimension")
         if len(set(self.names)) != len(self.names):
             raise ConfigError(f"duplicate context names: {list(self.names)}")
+        object.__setattr__(self, "implied", dict(self.implied))
+        stray = sorted(set(self.implied) - set(self.names))
+        if stray:
+            raise ConfigError(f"implied context {stray} not among the names {list(self.names)}")
+        if self.implied and not {"valence", "arousal"} <= set(self.names) - set(self.implied):
+            raise ConfigError("implied context dimensions need valence and arousal to read from")
+
+    @property
+    def commanded(self) -> tuple[str, ...]:
+        """The dimensions a caller must give (the names less the implied ones), in order."""
+        return tuple(n for n in self.names if n not in self.implied)
 
     @property
     def n_dims(self) -> int:
@@ -62,6 +165,33 @@ class ContextCoding:
             z = np.concatenate([z, np.ones((*z.shape[:-1], 1), np.float32)], axis=-1)
         return z
 
+    def complete(self, values: np.ndarray | Sequence[float], given: Sequence[str]) -> np.ndarray:
+        """Values ``(..., len(given))`` of the dimensions ``given`` -> every dimension
+        ``(..., n_dims)`` in order, the implied ones not given read from their tables."""
+        v = np.asarray(values, dtype=np.float32)
+        given = tuple(given)
+        if v.shape[-1:] != (len(given),):
+            raise ConfigError(
+                f"{v.shape[-1] if v.ndim else 0} context values for {len(given)} names "
+                f"({', '.join(given)})"
+            )
+        missing = [n for n in self.names if n not in given and n not in self.implied]
+        if missing:
+            raise ConfigError(
+                f"no values for the context dimension(s) {', '.join(missing)} "
+                f"(the model's context: {', '.join(self.names)})"
+            )
+        va = None
+        cols = []
+        for n in self.names:
+            if n in given:
+                cols.append(v[..., given.index(n)])
+                continue
+            if va is None:
+                va = (v[..., given.index("valence")], v[..., given.index("arousal")])
+            cols.append(self.implied[n](*va).astype(np.float32))
+        return np.stack(cols, axis=-1)
+
     def decode(self, z: np.ndarray) -> np.ndarray:
         """Model context ``z`` -> public values."""
         z = np.asarray(z, dtype=np.float32)
@@ -85,7 +215,10 @@ class ContextCoding:
         )
 
     def to_dict(self) -> dict:
-        return {"names": list(self.names), "offset": float(self.offset), "constant": self.constant}
+        out = {"names": list(self.names), "offset": float(self.offset), "constant": self.constant}
+        if self.implied:
+            out["implied"] = {n: t.to_dict() for n, t in self.implied.items()}
+        return out
 
     @classmethod
     def from_dict(cls, d: Mapping) -> ContextCoding:
@@ -93,4 +226,5 @@ class ContextCoding:
             names=tuple(d["names"]),
             offset=float(d.get("offset", DEFAULT_OFFSET)),
             constant=bool(d.get("constant", False)),
+            implied={n: AffectTable.from_dict(t) for n, t in d.get("implied", {}).items()},
         )

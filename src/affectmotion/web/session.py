@@ -286,10 +286,15 @@ class Hub:
 
     def _values(self) -> np.ndarray:
         """The crowd's public context (B, L): valence and arousal where the checkpoint's
-        context names them (else its first dimensions), 0 in any other dimension."""
+        context names them (else its first dimensions), implied dimensions (tempo) from their
+        tables, 0 in any other dimension."""
         values = np.zeros((len(self.members), self.n_context), np.float32)
         for i, s in enumerate(self.members):
             values[i, self._affect_cols] = s.current[: len(self._affect_cols)]
+        coding = self.checkpoint.context
+        if coding.implied:
+            cols = [coding.names.index(n) for n in coding.commanded]
+            values = coding.complete(values[:, cols], coding.commanded)
         return values
 
     async def tick(self) -> None:

@@ -1,0 +1,97 @@
+"""The ``tempo`` label (beyond the paper): each clip's walking speed, as a context dimension.
+
+Within one affect zone the takes walk at very different speeds (the two Bandai "not-confident"
+takes: 48 and 136 cm/s), so a model conditioned on valence and arousal alone learns several
+gaits per state and keeps whichever its seed or history started in: commanded arousal then moves
+the speed in steps, and a transition can leave the old gait running. Giving the model the
+clip's speed as one more context unit takes that choice away from the history. A caller who
+gives only valence and arousal gets the tempo of the training zones, interpolated
+(:class:`~affectmotion.model.context.AffectTable`); one who gives ``tempo`` sets the pace.
+
+The value is a z-score over the labelled clips' mean walking speeds (0: the corpus average,
++1: one standard deviation faster), so it is on the scale of the affect values whatever the
+corpus's length unit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from affectmotion.corpus.clip import Clip, level_of
+from affectmotion.errors import ConfigError
+from affectmotion.generate.quality import walking_speed
+from affectmotion.model.context import AffectTable
+
+TEMPO = "tempo"
+
+
+@dataclass(frozen=True)
+class TempoScale:
+    """How tempo values map to walking speed: ``speed = mean + tempo * std`` (units/s)."""
+
+    mean: float
+    std: float
+
+    def speed(self, tempo: float | np.ndarray) -> float | np.ndarray:
+        return self.mean + np.asarray(tempo) * self.std
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean, "std": self.std}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TempoScale:
+        return cls(float(d["mean"]), float(d["std"]))
+
+
+def clip_speed(clip: Clip) -> float:
+    """A clip's mean root ground speed (units/s)."""
+    if clip.motion.n_frames < 2:
+        raise ConfigError(f"{clip.name or 'clip'}: {clip.motion.n_frames} frame(s), no speed")
+    return float(walking_speed(clip.motion).mean())
+
+
+def add_tempo(clips: Sequence[Clip], scale: TempoScale | None = None) -> TempoScale:
+    """Label every clip with its tempo (in place) on ``scale``, by default the scale of the
+    affect-labelled clips' speeds; returns the scale."""
+    speeds = {id(c): clip_speed(c) for c in clips}
+    if scale is None:
+        labelled = np.array([speeds[id(c)] for c in clips if c.labelled])
+        if len(labelled) < 2 or labelled.std() <= 0:
+            raise ConfigError(
+                f"the tempo label needs at least two affect-labelled clips of different "
+                f"speeds, got {len(labelled)}"
+            )
+        scale = TempoScale(float(labelled.mean()), float(labelled.std()))
+    for c in clips:
+        c.labels[TEMPO] = (speeds[id(c)] - scale.mean) / scale.std
+    return scale
+
+
+def tempo_table(clips: Sequence[Clip]) -> AffectTable:
+    """The mean tempo of each affect zone of ``clips`` (labelled by :func:`add_tempo`), a
+    zone without clips filled by the additive fit, bounded by the slowest and the fastest
+    clip."""
+    by_zone: dict[tuple[int, int], list[float]] = {}
+    for c in clips:
+        if c.labelled and TEMPO in c.labels:
+            key = (level_of(c.valence), level_of(c.arousal))
+            by_zone.setdefault(key, []).append(float(c.labels[TEMPO]))
+    every = [x for xs in by_zone.values() for x in xs]
+    if not every:
+        raise ConfigError("no affect-labelled clip has a tempo label")
+    means = {k: float(np.mean(x)) for k, x in by_zone.items()}
+    return AffectTable.from_zone_means(means, min(every), max(every))
+
+
+def label_like(checkpoint: object, clips: Sequence[Clip]) -> None:
+    """Give ``clips`` the tempo labels the checkpoint was trained with (on its own scale), if
+    its context has a tempo; nothing otherwise."""
+    if TEMPO not in checkpoint.context.names:  # type: ignore[attr-defined]
+        return
+    stored = checkpoint.meta.get("tempo_scale")  # type: ignore[attr-defined]
+    if stored is None:
+        raise ConfigError("the model's context has a tempo but its file holds no tempo scale")
+    add_tempo(clips, TempoScale.from_dict(stored))

@@ -1,0 +1,181 @@
+"""The tempo context (beyond the paper): the affect table, the coding's implied dimensions, the
+tempo labels of real clips, and a tempo model trained, generated and driven end to end."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from _generate_helpers import walk_clips, walk_paths
+from affectmotion.cli import main
+from affectmotion.corpus.annotation import read_annotation
+from affectmotion.corpus.tempo import TEMPO, TempoScale, add_tempo, clip_speed, tempo_table
+from affectmotion.errors import ConfigError
+from affectmotion.generate import Agent, constant, generate, transition
+from affectmotion.model.checkpoint import load_checkpoint
+from affectmotion.model.context import AffectTable, ContextCoding
+
+GRID = np.array([[0.0, 1.0, 3.0], [1.0, 2.0, 4.0], [2.0, 3.5, 6.0]])  # rows valence -1, 0, 1
+
+
+def test_the_table_is_exact_at_the_zones_bilinear_between_and_linear_beyond() -> None:
+    t = AffectTable(tuple(map(tuple, GRID)))
+    for i, v in enumerate((-1, 0, 1)):
+        for j, a in enumerate((-1, 0, 1)):
+            assert t(v, a) == pytest.approx(GRID[i, j])
+    assert t(0.5, 0.5) == pytest.approx(GRID[1:, 1:].mean())
+    assert t(-0.5, -1) == pytest.approx(0.5)
+    # beyond +-1 the end segment goes on: arousal 1.5 at valence 0 is 4 + (4 - 2) / 2
+    assert t(0.0, 1.5) == pytest.approx(5.0)
+    assert t(-1.5, 0.0) == pytest.approx(0.5)
+    # every row rises with arousal, so the table does at any valence, extrapolation included
+    a = np.linspace(-2, 2, 41)
+    for v in np.linspace(-1.8, 1.8, 13):
+        assert np.all(np.diff(t(np.full_like(a, v), a)) > 0)
+    # bounds (the training range) stop the extrapolation, not the table inside them
+    b = AffectTable(tuple(map(tuple, GRID)), lo=-0.5, hi=6.5)
+    assert b(-1.5, -1.5) == -0.5 and b(1.5, 1.5) == 6.5 and b(0.5, 0.5) == t(0.5, 0.5)
+    assert AffectTable.from_dict(b.to_dict()) == b
+    with pytest.raises(ConfigError, match="bounds"):
+        AffectTable(tuple(map(tuple, GRID)), lo=0.5)
+
+
+def test_a_zone_without_data_gets_the_additive_fit() -> None:
+    rows, cols = np.array([-1.0, 0.5, 2.0]), np.array([0.0, 0.3, 1.7])
+    additive = rows[:, None] + cols[None, :]
+    means = {(i - 1, j - 1): additive[i, j] for i in range(3) for j in range(3)}
+    del means[(1, -1)]  # HVLA, never recorded
+    t = AffectTable.from_zone_means(means)
+    assert np.allclose(np.asarray(t.values), additive)
+    with pytest.raises(ConfigError, match="every valence row"):
+        AffectTable.from_zone_means({(v, a): 0.0 for v in (-1, 0) for a in (-1, 0, 1)})
+
+
+def test_the_coding_completes_implied_dimensions_and_round_trips() -> None:
+    t = AffectTable(tuple(map(tuple, GRID)))
+    c = ContextCoding(("valence", "arousal", TEMPO), constant=True, implied={TEMPO: t})
+    assert c.commanded == ("valence", "arousal")
+    va = np.array([[0.5, 0.5], [1.5, -1.0]])
+    full = c.complete(va, c.commanded)
+    assert full.shape == (2, 3)
+    assert np.allclose(full[:, :2], va) and np.allclose(full[:, 2], t(va[:, 0], va[:, 1]))
+    # given explicitly, the tempo is used as it is
+    assert np.allclose(c.complete([[0.0, 0.0, -2.5]], c.names), [[0.0, 0.0, -2.5]])
+    back = ContextCoding.from_dict(c.to_dict())
+    assert back == c
+    assert np.allclose(back.complete(va, back.commanded), full)
+    with pytest.raises(ConfigError, match="arousal"):
+        c.complete([[0.5]], ["valence"])
+    with pytest.raises(ConfigError, match="need valence and arousal"):
+        ContextCoding(("valence", TEMPO), implied={TEMPO: t})
+
+
+def _hips_speed(path: Path) -> float:
+    """Mean horizontal speed of the hips, computed here from the joint positions."""
+    from affectmotion.mocap.bvh import read_bvh
+
+    m = read_bvh(path)
+    xz = m.positions()[:, m.skeleton.names.index("Hips")][:, [0, 2]]
+    return float(np.linalg.norm(np.diff(xz, axis=0), axis=1).mean() * m.fps)
+
+
+def test_tempo_labels_are_z_scores_of_the_real_clips_speeds(data_root: Path) -> None:
+    clips = walk_clips(data_root)
+    scale = add_tempo(clips)
+    speeds = np.array([_hips_speed(p) for p in walk_paths(data_root)])
+    labels = np.array([c.labels[TEMPO] for c in clips])
+    assert np.allclose(labels, (speeds - speeds.mean()) / speeds.std(), atol=0.05)
+    assert scale.mean == pytest.approx(speeds.mean(), rel=0.02)
+    assert np.allclose(scale.speed(labels), [clip_speed(c) for c in clips])
+    # on a given scale (the checkpoint's) the labels are the same
+    again = walk_clips(data_root)
+    add_tempo(again, TempoScale(scale.mean, scale.std))
+    assert np.allclose([c.labels[TEMPO] for c in again], labels)
+    # the table holds each zone's mean tempo; sad (LVLA) walks slower than happy (HVHA)
+    t = tempo_table(clips)
+    sad = np.mean([c.labels[TEMPO] for c in clips if c.labels["style"] == "sad"])
+    assert t(-1, -1) == pytest.approx(sad) and t(-1, -1) < t(1, 1)
+    # an exaggerated state asks for no tempo beyond the slowest and the fastest clip
+    assert t(-3, -3) == pytest.approx(labels.min()) and t(3, 3) <= labels.max()
+
+
+def test_a_clip_too_short_for_a_speed_is_named(data_root: Path) -> None:
+    clip = walk_clips(data_root)[0]
+    clip.motion = clip.motion.slice(0, 1)
+    with pytest.raises(ConfigError, match=clip.name):
+        clip_speed(clip)
+
+
+@pytest.fixture(scope="module")
+def tempo_model(data_root: Path, tmp_path_factory) -> Path:
+    """A tiny tempo model trained by ``affectmotion train --context valence arousal tempo``."""
+    tmp = tmp_path_factory.mktemp("tempo")
+    table = read_annotation()
+    lines = ["path,valence,arousal"]
+    for p in walk_paths(data_root):
+        v, a = table[p.stem.split("_")[2]]
+        lines.append(f"{p},{v},{a}")
+    manifest = tmp / "walks.csv"
+    manifest.write_text("\n".join(lines) + "\n")
+    out = tmp / "tempo.npz"
+    cmd = [sys.executable, "-m", "affectmotion.cli", "train", "--corpus", str(manifest),
+           "--out", str(out), "--hidden", "24", "--factors", "16", "--epochs", "4",
+           "--holdout", "none", "--eval-every", "0", "--context", "valence", "arousal", TEMPO,
+           "--context-constant", "--quiet"]  # fmt: skip
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+def test_a_tempo_model_keeps_its_table_and_scale(tempo_model: Path, data_root: Path) -> None:
+    ck = load_checkpoint(tempo_model)
+    assert ck.context.names == ("valence", "arousal", TEMPO)
+    assert ck.context.commanded == ("valence", "arousal") and ck.model.config.n_context == 4
+    clips = walk_clips(data_root)
+    scale = add_tempo(clips)
+    assert ck.meta["tempo_scale"] == pytest.approx(scale.to_dict())
+    expected = tempo_table(clips)
+    assert np.allclose(np.asarray(ck.context.implied[TEMPO].values), np.asarray(expected.values))
+
+
+def test_generation_takes_the_tempo_from_the_affect_unless_given(tempo_model: Path) -> None:
+    ck = load_checkpoint(tempo_model)
+    t = ck.context.implied[TEMPO]
+    gen = generate(ck, transition((-1, -1), (1, 1), 10, 20), 40, rng=3)
+    v, a = gen.context[0, :, 0], gen.context[0, :, 1]
+    assert np.allclose(gen.context[0, :, 2], t(v, a), atol=1e-5)
+    assert gen.context[0, -1, 2] > gen.context[0, 0, 2]
+    fast = generate(ck, constant(-1, -1, 2.0, names=ck.context.names), 40, rng=3)
+    assert np.all(fast.context[..., 2] == 2.0)
+    assert not np.allclose(fast.rows, generate(ck, constant(-1, -1), 40, rng=3).rows)
+    # an agent given only valence and arousal makes the same frames as the batch
+    agent = Agent(ck, rng=3, record=True)
+    sched = gen.context[0]
+    for f in range(40):
+        pose = agent.step(sched[f, 0], sched[f, 1])
+    assert np.allclose(pose.context[2], sched[-1, 2])
+    assert np.allclose(agent.rows(), gen.rows[0], atol=1e-5)
+
+
+def test_the_cli_generates_with_and_without_a_tempo(tempo_model: Path, tmp_path: Path) -> None:
+    def run(*args: str) -> int:
+        return main(["generate", "--model", str(tempo_model), *map(str, args), "--quiet"])
+
+    implied = tmp_path / "implied.npy"
+    given = tmp_path / "given.npy"
+    assert run("--valence", -1, "--arousal", -1, "--frames", 30, "--out", implied, "--seed", 1) == 0
+    assert run("--valence", -1, "--arousal", -1, "--frames", 30, "--out", given, "--seed", 1,
+               "--context", "tempo=2") == 0  # fmt: skip
+    ck = load_checkpoint(tempo_model)
+    same = generate(ck, constant(-1, -1), 30, rng=1).rows[0]
+    assert np.allclose(np.load(implied), same, atol=1e-5)
+    assert not np.allclose(np.load(given), same)
+    csv = tmp_path / "keys.csv"
+    csv.write_text("frame,valence,arousal\n0,-1,-1\n20,1,1\n")
+    assert run("--schedule", csv, "--frames", 30, "--out", tmp_path / "ramp.npy") == 0
