@@ -45,6 +45,7 @@ if ARGS is not None and ARGS.threads:
 import numpy as np  # noqa: E402
 
 from affectmotion.corpus.clip import ZONES, zone_centre  # noqa: E402
+from affectmotion.corpus.tempo import TEMPO, TempoScale  # noqa: E402
 from affectmotion.demo import PAPER_TRANSITIONS  # noqa: E402
 from affectmotion.generate import quality as Q  # noqa: E402
 from affectmotion.generate.export import generation_motions  # noqa: E402
@@ -254,6 +255,12 @@ def control(ckpt, seed: int, frames: int = 900, warm: int = 90, count: int = 4) 
         ok_all &= mono
         cells = " ".join(f"{s:6.1f}/{j:6.1f}" for s, j in zip(speeds, jspeeds, strict=True))
         print(f"  {v:+7.1f} | {cells}  {'monotonic' if mono else 'NOT monotonic'}")
+        table = ckpt.context.implied.get(TEMPO)
+        if table is not None:  # what the tempo unit asked for, as a walking speed
+            asked = TempoScale.from_dict(ckpt.meta["tempo_scale"]).speed(
+                table(np.full_like(arousals, v), arousals)
+            )
+            print("   tempo  | " + " ".join(f"{x:6.1f}".rjust(13) for x in asked))
     return ok_all
 
 
