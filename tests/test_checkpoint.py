@@ -202,18 +202,28 @@ def test_seed_set_checks_shapes() -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "epochs"), [("bandai-walk", 600), ("bandai-walk-2000", 2000), ("moda-positions", 600)]
+    ("name", "epochs", "context"),
+    [
+        ("bandai-walk", 600, ("valence", "arousal")),
+        ("bandai-walk-2000", 2000, ("valence", "arousal")),
+        ("bandai-walk-tempo", 600, ("valence", "arousal", "tempo")),
+        ("moda-positions", 600, ("valence", "arousal")),
+    ],
 )
-def test_shipped_models_are_complete_checkpoints(name: str, epochs: int) -> None:
+def test_shipped_models_are_complete_checkpoints(name: str, epochs: int, context: tuple) -> None:
     from affectmotion.model.train import TrainConfig
     from affectmotion.pretrained import model_path
 
     ck = load_checkpoint(model_path(name))
-    assert ck.meta["corpus"] == name.removesuffix("-2000") and ck.train_state is None
+    corpus = name.removesuffix("-2000").removesuffix("-tempo")
+    assert ck.meta["corpus"] == corpus and ck.train_state is None
     # its training settings are today's (resume, evaluate --holdout-zone and the CRBM baseline
     # read them back)
     cfg = TrainConfig.from_dict(ck.config["train"])
     assert cfg.epochs == len(ck.history) == epochs
-    assert ck.context.constant and ck.model.config.n_context == 3
+    assert ck.context.names == context and tuple(ck.config["data"]["context"]) == context
+    assert ck.context.constant and ck.model.config.n_context == len(context) + 1
+    # a tempo model gives valence and arousal to its callers; the rest is implied
+    assert ck.context.commanded == ("valence", "arousal")
     assert ck.representation.n_dims_ == ck.model.n_visible
     assert set(ck.seeds) == set(ck.meta["zone_frames"])

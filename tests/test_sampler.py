@@ -243,33 +243,39 @@ SMALL_MODEL_LIMIT = (
 )
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="module", params=["bandai-walk", "bandai-walk-tempo"])
 def trained(data_root: Path, request, tmp_path_factory):
-    """The packaged pretrained model when it is installed, else the small test model."""
+    """A packaged pretrained model (the default and the tempo model) when it is installed,
+    else the small test model."""
     from affectmotion.errors import AffectMotionError
     from affectmotion.model.checkpoint import load_checkpoint
-    from affectmotion.pretrained import default_model_path
+    from affectmotion.pretrained import model_path
 
     try:
-        return load_checkpoint(default_model_path()), True
+        return load_checkpoint(model_path(request.param)), request.param
     except AffectMotionError:
-        return trained_checkpoint(data_root, cache_dir(request, tmp_path_factory)), False
+        return trained_checkpoint(data_root, cache_dir(request, tmp_path_factory)), None
 
 
-# The shipped model passes these checks (its model card has the 10-minute figures) except one,
-# measured: after LVLA -> HVHA the sad, slow gait persists and HVHA's speed is not reached within
-# 2 s (nor in the bench's 10 s). Any other failure is a regression, not a known limit.
-PRETRAINED_KNOWN_FAILURES = {"test_transitions_are_smooth_and_reach_the_new_speed[pair1]"}
+# The shipped models pass these checks (the model card has the 10-minute figures) except one
+# ramp each, measured: after LVLA -> HVHA the default model's sad, slow gait persists, and after
+# NVLA -> NVHA this run of the tempo model keeps a normal walk's speed (112 cm/s against NVHA's
+# 154; the bench's run with another seed reaches it), so the new state's speed is not reached
+# within 2 s (nor in the bench's 10 s). Any other failure is a regression, not a known limit.
+PRETRAINED_KNOWN_FAILURES = {
+    "test_transitions_are_smooth_and_reach_the_new_speed[bandai-walk-pair1]",
+    "test_transitions_are_smooth_and_reach_the_new_speed[bandai-walk-tempo-pair0]",
+}
 PRETRAINED_LIMIT = (
     "a measured limit of the shipped pretrained model (model card, 'Known limits'): after "
-    "LVLA -> HVHA the old gait persists and HVHA's speed is not reached within 2 s"
+    "the ramp the old gait persists and the new state's speed is not reached within 2 s"
 )
 
 
 @pytest.fixture
 def quality_model(trained, request):
-    ckpt, proper = trained
-    if not proper:
+    ckpt, name = trained
+    if name is None:
         request.applymarker(pytest.mark.xfail(reason=SMALL_MODEL_LIMIT, strict=False))
     elif request.node.name in PRETRAINED_KNOWN_FAILURES:
         request.applymarker(pytest.mark.xfail(reason=PRETRAINED_LIMIT, strict=True))

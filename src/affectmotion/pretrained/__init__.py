@@ -10,6 +10,7 @@ from affectmotion.errors import AffectMotionError
 MODELS = {
     "bandai-walk": "fcrbm-bandai-walk.npz",
     "bandai-walk-2000": "fcrbm-bandai-walk-2000.npz",
+    "bandai-walk-tempo": "fcrbm-bandai-walk-tempo.npz",
     "moda-positions": "fcrbm-moda-positions.npz",
 }
 DEFAULT = "bandai-walk"
@@ -40,8 +41,8 @@ def default_model_path() -> Path:
 
 def resolve_model(arg: str | Path | None) -> Path:
     """A ``--model`` argument as a checkpoint path: None for the default, the name of a shipped
-    model (``bandai-walk``, ``bandai-walk-2000``, ``moda-positions``) when no file of that name
-    exists, else a path."""
+    model (``bandai-walk``, ``bandai-walk-2000``, ``bandai-walk-tempo``, ``moda-positions``)
+    when no file of that name exists, else a path."""
     if arg is None or str(arg) == "":
         return default_model_path()
     path = Path(arg)
