@@ -96,6 +96,9 @@ def test_tempo_labels_are_z_scores_of_the_real_clips_speeds(data_root: Path) -> 
     again = walk_clips(data_root)
     add_tempo(again, TempoScale(scale.mean, scale.std))
     assert np.allclose([c.labels[TEMPO] for c in again], labels)
+    # a corpus with a tempo column of its own is refused, not overwritten
+    with pytest.raises(ConfigError, match="already has a 'tempo' label"):
+        add_tempo(again)
     # the table holds each zone's mean tempo; sad (LVLA) walks slower than happy (HVHA)
     t = tempo_table(clips)
     sad = np.mean([c.labels[TEMPO] for c in clips if c.labels["style"] == "sad"])

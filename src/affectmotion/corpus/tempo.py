@@ -56,6 +56,12 @@ def clip_speed(clip: Clip) -> float:
 def add_tempo(clips: Sequence[Clip], scale: TempoScale | None = None) -> TempoScale:
     """Label every clip with its tempo (in place) on ``scale``, by default the scale of the
     affect-labelled clips' speeds; returns the scale."""
+    own = [c.name for c in clips if TEMPO in c.labels]
+    if own:
+        raise ConfigError(
+            f"clip {own[0]} already has a {TEMPO!r} label (a corpus column?): the measured tempo "
+            "context would replace it; rename that column"
+        )
     speeds = {id(c): clip_speed(c) for c in clips}
     if scale is None:
         labelled = np.array([speeds[id(c)] for c in clips if c.labelled])
