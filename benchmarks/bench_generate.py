@@ -75,7 +75,23 @@ def _timed(fn, seconds: float, min_calls: int = 3) -> list[float]:
     return times
 
 
-def speed(model: FCRBM, seconds: float, seed: int) -> None:
+def _paper_coding(states: np.ndarray) -> np.ndarray:
+    """The paper's context coding, value + 2, of valence/arousal states (B, 2)."""
+    return (states + np.float32(2.0)).astype(np.float32)
+
+
+def _checkpoint_coding(ckpt):
+    """A checkpoint's coding of valence/arousal states (B, 2), implied dimensions and the
+    constant unit included."""
+    coding = ckpt.context
+
+    def encode(states: np.ndarray) -> np.ndarray:
+        return coding.encode(coding.complete(states, ("valence", "arousal")))
+
+    return encode
+
+
+def speed(model: FCRBM, seconds: float, seed: int, encode=_paper_coding) -> None:
     cfg = model.config
     D, H, F, N = cfg.n_visible, cfg.n_hidden, cfg.n_factors, cfg.order
     print(f"speed: D={D} H={H} F={F} N={N}, 30 Gibbs steps + mean field, float32")
@@ -86,7 +102,7 @@ def speed(model: FCRBM, seconds: float, seed: int) -> None:
     rng = np.random.default_rng(seed)
     sampler = Sampler(model, n_gibbs=30)
     past1 = rng.standard_normal((1, N, D)).astype(np.float32)
-    z1 = np.float32([[2.5, 3.0]])
+    z1 = encode(np.float32([[0.5, 1.0]]))
 
     # one stream
     st = sampler.streams(past1, stream_rngs(seed, 1))
@@ -117,13 +133,12 @@ def speed(model: FCRBM, seconds: float, seed: int) -> None:
     # crowds: every agent in its own state (changing every frame) and all in one state
     print("  crowd (total frames/s of model rows):")
     for B in (1, 16, 128, 512):
-        _crowd(model, sampler, np.repeat(past1, B, axis=0), rng, seconds, seed)
+        _crowd(model, sampler, np.repeat(past1, B, axis=0), rng, seconds, seed, encode)
 
 
-def _crowd(model, sampler, pastB, rng, seconds: float, seed: int) -> None:
+def _crowd(model, sampler, pastB, rng, seconds: float, seed: int, encode) -> None:
     B, D = len(pastB), model.config.n_visible
-    states = rng.uniform(-1.5, 1.5, size=(B, 2)).astype(np.float32)
-    zB = states + np.float32(2.0)  # the model coding
+    zB = encode(rng.uniform(-1.5, 1.5, size=(B, 2)).astype(np.float32))
     st = sampler.streams(pastB, stream_rngs(seed, B))
     per = np.array(_timed(lambda: st.step(zB), seconds, 2))
     shared = np.array(_timed(lambda: st.step(zB[0]), seconds, 2))
@@ -348,7 +363,10 @@ def main() -> int:
     assert args is not None
     if args.what == "speed":
         ckpt = load_checkpoint(args.model or default_model_path())
-        speed(ckpt.model if args.model else paper_model(args.seed), args.seconds, args.seed)
+        if args.model:
+            speed(ckpt.model, args.seconds, args.seed, _checkpoint_coding(ckpt))
+        else:
+            speed(paper_model(args.seed), args.seconds, args.seed)
         pose_speed(ckpt, args.seconds, args.seed)
         return 0
     if not args.model:

@@ -182,3 +182,24 @@ def test_the_cli_generates_with_and_without_a_tempo(tempo_model: Path, tmp_path:
     csv = tmp_path / "keys.csv"
     csv.write_text("frame,valence,arousal\n0,-1,-1\n20,1,1\n")
     assert run("--schedule", csv, "--frames", 30, "--out", tmp_path / "ramp.npy") == 0
+
+
+def test_the_viewer_drives_a_tempo_model_from_the_pad(tempo_model: Path) -> None:
+    import asyncio
+
+    from affectmotion.web.session import Hub
+
+    ck = load_checkpoint(tempo_model)
+    hub = Hub(ck, fps=30.0, seed=1)
+    slow, fast = hub.join(), hub.join()
+
+    async def ticks() -> None:
+        for _ in range(3):
+            await hub.tick()
+
+    asyncio.run(ticks())
+    slow.current[:], fast.current[:] = (-1.0, -1.0), (1.0, 1.0)
+    values = hub._values()
+    t = ck.context.implied[TEMPO]
+    assert np.allclose(values[:, 2], [t(-1, -1), t(1, 1)])
+    assert slow.frames_sent == fast.frames_sent == 3
