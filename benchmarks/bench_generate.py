@@ -266,10 +266,12 @@ def control(ckpt, seed: int, frames: int = 900, warm: int = 90, count: int = 4) 
                 js.append(Q.joint_speed(m).mean())
             speeds.append(float(np.mean(ws)) if ws else float("nan"))
             jspeeds.append(float(np.mean(js)) if js else float("nan"))
-        mono = bool(np.all(np.diff(speeds) > 0) and np.all(np.diff(jspeeds) > 0))
-        ok_all &= mono
+        walk_up, joint_up = bool(np.all(np.diff(speeds) > 0)), bool(np.all(np.diff(jspeeds) > 0))
+        ok_all &= walk_up and joint_up
         cells = " ".join(f"{s:6.1f}/{j:6.1f}" for s, j in zip(speeds, jspeeds, strict=True))
-        print(f"  {v:+7.1f} | {cells}  {'monotonic' if mono else 'NOT monotonic'}")
+        verdict = "monotonic" if walk_up and joint_up else "NOT monotonic"
+        parts = f"walking {'up' if walk_up else 'NOT'}, joints {'up' if joint_up else 'NOT'}"
+        print(f"  {v:+7.1f} | {cells}  {verdict} ({parts})")
         table = ckpt.context.implied.get(TEMPO)
         if table is not None:  # what the tempo unit asked for, as a walking speed
             asked = TempoScale.from_dict(ckpt.meta["tempo_scale"]).speed(
