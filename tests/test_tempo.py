@@ -114,17 +114,22 @@ def test_a_clip_too_short_for_a_speed_is_named(data_root: Path) -> None:
         clip_speed(clip)
 
 
-@pytest.fixture(scope="module")
-def tempo_model(data_root: Path, tmp_path_factory) -> Path:
-    """A tiny tempo model trained by ``affectmotion train --context valence arousal tempo``."""
-    tmp = tmp_path_factory.mktemp("tempo")
+def _manifest(data_root: Path, folder: Path) -> Path:
     table = read_annotation()
     lines = ["path,valence,arousal"]
     for p in walk_paths(data_root):
         v, a = table[p.stem.split("_")[2]]
         lines.append(f"{p},{v},{a}")
-    manifest = tmp / "walks.csv"
+    manifest = folder / "walks.csv"
     manifest.write_text("\n".join(lines) + "\n")
+    return manifest
+
+
+@pytest.fixture(scope="module")
+def tempo_model(data_root: Path, tmp_path_factory) -> Path:
+    """A tiny tempo model trained by ``affectmotion train --context valence arousal tempo``."""
+    tmp = tmp_path_factory.mktemp("tempo")
+    manifest = _manifest(data_root, tmp)
     out = tmp / "tempo.npz"
     cmd = [sys.executable, "-m", "affectmotion.cli", "train", "--corpus", str(manifest),
            "--out", str(out), "--hidden", "24", "--factors", "16", "--epochs", "4",
@@ -203,3 +208,17 @@ def test_the_viewer_drives_a_tempo_model_from_the_pad(tempo_model: Path) -> None
     t = ck.context.implied[TEMPO]
     assert np.allclose(values[:, 2], [t(-1, -1), t(1, 1)])
     assert slow.frames_sent == fast.frames_sent == 3
+
+
+def test_a_tempo_run_resumes_to_the_weights_of_one_longer_run(data_root: Path, tmp_path) -> None:
+    manifest = _manifest(data_root, tmp_path)
+    common = ["train", "--corpus", str(manifest), "--config", "small", "--quiet", "--seed", "2"]
+    common += ["--hidden", "12", "--factors", "6", "--context", "valence", "arousal", TEMPO]
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    assert main([*common, "--out", str(a), "--epochs", "2"]) == 0
+    assert main(["train", "--out", str(a), "--resume", "--epochs", "3", "--quiet"]) == 0
+    assert main([*common, "--out", str(b), "--epochs", "3"]) == 0
+    ca, cb = load_checkpoint(a), load_checkpoint(b)
+    for k, w in cb.model.to_arrays().items():
+        np.testing.assert_array_equal(ca.model.params[k], w, err_msg=k)
+    assert ca.context == cb.context and ca.meta["tempo_scale"] == cb.meta["tempo_scale"]
