@@ -4,6 +4,7 @@ transitions.
     python benchmarks/bench_generate.py speed [--threads 1] [--model M]
     python benchmarks/bench_generate.py stability --model M [--frames 18000] [--data DIR]
     python benchmarks/bench_generate.py control --model M [--data DIR]
+    python benchmarks/bench_generate.py tempo --model M      (a model with a tempo context)
     python benchmarks/bench_generate.py transitions --model M [--data DIR]
     python benchmarks/bench_generate.py all --model M
 
@@ -27,7 +28,7 @@ import time
 
 def _args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("what", choices=["speed", "stability", "control", "transitions", "all"])
+    p.add_argument("what", choices=["speed", "stability", "control", "tempo", "transitions", "all"])
     p.add_argument("--model", help="trained checkpoint (required except for speed)")
     p.add_argument("--data", default=None, help="data root (default: ../shared/data)")
     p.add_argument("--frames", type=int, default=18000, help="frames per stability run")
@@ -281,6 +282,37 @@ def control(ckpt, seed: int, frames: int = 900, warm: int = 90, count: int = 4) 
     return ok_all
 
 
+def tempo_control(ckpt, seed: int, frames: int = 600, warm: int = 90, count: int = 4) -> bool:
+    """A tempo model with the tempo given: walking speed at tempo -2 ... +2 in eight states."""
+    if TEMPO not in ckpt.context.names:
+        raise SystemExit("this model's context has no tempo (train --context ... tempo)")
+    scale = TempoScale.from_dict(ckpt.meta["tempo_scale"])
+    tempos = np.linspace(-2.0, 2.0, 5)
+    print(
+        f"tempo: mean walking speed (units/s) over {frames} frames after {warm} of warm-up, "
+        f"{count} streams each, at tempo " + ", ".join(f"{t:+.0f}" for t in tempos)
+    )
+    print("  asked   | " + " ".join(f"{scale.speed(t):6.0f}" for t in tempos))
+    states = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 0), (0, 1), (1, 0), (1, 1)]
+    rising = 0
+    for v, a in states:
+        speeds = []
+        for t in tempos:
+            state = constant(v, a, t, names=("valence", "arousal", TEMPO))
+            with np.errstate(all="ignore"):
+                gen = generate(ckpt, state, warm + frames, count=count, rng=seed)
+            speeds.append(
+                np.mean([Q.walking_speed(m.slice(warm, m.n_frames)).mean() for m in
+                         generation_motions(ckpt, gen)])
+            )  # fmt: skip
+        up = bool(np.all(np.diff(speeds) > 0))
+        rising += up
+        cells = " ".join(f"{x:6.0f}" for x in speeds)
+        print(f"  {v:+.0f}, {a:+.0f}  | {cells}  {'rising' if up else 'NOT rising'}")
+    print(f"tempo: speed rises with the tempo in {rising} of {len(states)} states")
+    return rising == len(states)
+
+
 def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
     fps = float(ckpt.representation.fps_)
     hold, ramp, after = round(5 * fps), round(2 * fps), round(10 * fps)
@@ -379,12 +411,15 @@ def main() -> int:
     if args.what in ("speed", "all"):
         speed(paper_model(args.seed), args.seconds, args.seed)
     results = {}
-    motions = training_motions(ckpt, args.data) if args.what != "control" else []
-    ref = training_reference(ckpt, motions) if args.what != "control" else None
+    needs_ref = args.what not in ("control", "tempo")
+    motions = training_motions(ckpt, args.data) if needs_ref else []
+    ref = training_reference(ckpt, motions) if needs_ref else None
     if args.what in ("stability", "all"):
         results["stability"] = stability(ckpt, ref, args.frames, args.seed)
     if args.what in ("control", "all"):
         results["control"] = control(ckpt, args.seed)
+    if args.what == "tempo" or (args.what == "all" and TEMPO in ckpt.context.names):
+        results["tempo"] = tempo_control(ckpt, args.seed)
     if args.what in ("transitions", "all"):
         results["transitions"] = transitions(ckpt, ref, args.seed)
         walking = fig5_walking(ckpt, ref, motions)
