@@ -222,3 +222,29 @@ def test_a_tempo_run_resumes_to_the_weights_of_one_longer_run(data_root: Path, t
     for k, w in cb.model.to_arrays().items():
         np.testing.assert_array_equal(ca.model.params[k], w, err_msg=k)
     assert ca.context == cb.context and ca.meta["tempo_scale"] == cb.meta["tempo_scale"]
+
+
+def test_a_zone_held_out_of_a_tempo_model_leaves_no_tempo_behind(
+    tempo_model: Path, data_root: Path
+) -> None:
+    from affectmotion.corpus.tempo import label_like
+    from affectmotion.evaluate.generation import train_without_zone
+
+    ck = load_checkpoint(tempo_model)
+    clips = walk_clips(data_root)
+    label_like(ck, clips)
+    new = train_without_zone(ck, clips, "LVLA", np.random.default_rng(0), epochs=1)
+    kept = [c for c in walk_clips(data_root) if c.labels["style"] != "sad"]
+    scale = add_tempo(kept)
+    assert new.meta["tempo_scale"] == pytest.approx(scale.to_dict())
+    assert new.meta["tempo_scale"] != pytest.approx(ck.meta["tempo_scale"])
+    # LVLA's tempo is the additive fit of the other zones, not the sad takes' mean
+    means = {}
+    for c in kept:
+        means.setdefault((round(c.valence), round(c.arousal)), []).append(c.labels[TEMPO])
+    fit = AffectTable.from_zone_means({k: float(np.mean(v)) for k, v in means.items()})
+    assert new.context.implied[TEMPO](-1, -1) == pytest.approx(
+        max(fit(-1, -1), min(c.labels[TEMPO] for c in kept))
+    )
+    assert "LVLA" not in new.meta["zone_frames"]
+    assert np.all(np.isfinite(generate(new, constant(-1, -1), 10, rng=0).rows))

@@ -366,7 +366,8 @@ def train_without_zone(
     model_cfg = checkpoint.model.config
     if getattr(checkpoint.model, "kind", "") != "fcrbm":
         raise ConfigError("--holdout-zone retrains the FCRBM; the model given is not one")
-    prep = prepare_data(keep, checkpoint.context, int(model_cfg.order), holdout=["none"])
+    coding, keep, meta = _without_zone_tempo(checkpoint.context, keep)
+    prep = prepare_data(keep, coding, int(model_cfg.order), holdout=["none"])
     model_cfg = dataclasses.replace(model_cfg, n_visible=prep.train.n_visible)
     model = FCRBM.init(model_cfg, rng, get_backend("numpy"))
     seeds = prep.train.seed_windows(
@@ -376,18 +377,37 @@ def train_without_zone(
         model=model,
         representation=prep.representation,
         seeds=seeds,
-        context=checkpoint.context,
+        context=coding,
         config={**checkpoint.config, "train": tcfg.to_dict()},
         meta={
             "corpus": checkpoint.meta.get("corpus"),
             "train_clips": prep.train_clips,
             "heldout_zone": zone,
             "zone_frames": prep.train.zone_counts(),
+            **meta,
         },
     )
     trainer = Trainer(model, prep.train, tcfg, rng, template=template, progress=progress)
     result = trainer.run()
     return dataclasses.replace(template, model=result.model)
+
+
+def _without_zone_tempo(coding: Any, keep: Sequence) -> tuple[Any, list, dict]:
+    """For a tempo model, the kept clips relabelled on their own tempo scale, the coding with
+    their table (the held-out zone's tempo from the additive fit, not from its clips) and the
+    scale for the new model's meta: nothing of the held-out zone leaks in. Otherwise the
+    arguments as they are."""
+    from affectmotion.corpus.tempo import TEMPO, add_tempo, tempo_table
+
+    if TEMPO not in coding.implied:
+        return coding, list(keep), {}
+    clips = [
+        dataclasses.replace(c, labels={k: x for k, x in c.labels.items() if k != TEMPO})
+        for c in keep
+    ]
+    scale = add_tempo(clips)
+    coding = dataclasses.replace(coding, implied={**coding.implied, TEMPO: tempo_table(clips)})
+    return coding, clips, {"tempo_scale": scale.to_dict()}
 
 
 def train_crbm_baseline(
