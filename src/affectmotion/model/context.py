@@ -28,9 +28,6 @@ from affectmotion.errors import ConfigError
 DEFAULT_OFFSET = 2.0
 
 
-LEVELS = (-1.0, 0.0, 1.0)  # the zone grid's valence and arousal levels
-
-
 def _segment(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Grid segment (0: [-1, 0], 1: [0, 1]) and position in it; outside [-1, 1] the end
     segment goes on (the position is then below 0 or above 1: linear extrapolation)."""
