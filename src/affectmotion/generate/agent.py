@@ -546,7 +546,8 @@ class Agent:
         return self.crowd.past[0].reshape(self.crowd.order, self.crowd.D).copy()
 
     def step(self, valence: float, arousal: float, *extra: float) -> Pose:
-        """The next frame, generated in this state."""
+        """The next frame, generated in this state (extra context values follow in the
+        checkpoint's order; an implied one, such as a tempo model's tempo, may be left out)."""
         return self.crowd.step(valence, arousal, *extra)[0]
 
     def reset(self, start: RootStart | None = None) -> None:
