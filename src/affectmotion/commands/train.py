@@ -70,14 +70,13 @@ def _load_clips(corpus: str, data: str | None, options: dict, progress: bool) ->
 def _with_tempo(coding: Any, clips: list, train_clips: list[str], scale: Any, meta: dict) -> Any:
     """The coding with the tempo implied by the training clips' zones, and the speed scale in
     ``meta``; the coding unchanged without a tempo dimension."""
-    from affectmotion.corpus.tempo import TEMPO, tempo_table
+    from affectmotion.corpus.tempo import with_tempo_table
 
     if scale is None:
         return coding
     names = set(train_clips)
     meta["tempo_scale"] = scale.to_dict()
-    implied = {**coding.implied, TEMPO: tempo_table([c for c in clips if c.name in names])}
-    return dataclasses.replace(coding, implied=implied)
+    return with_tempo_table(coding, [c for c in clips if c.name in names])
 
 
 def _explicit(args: argparse.Namespace) -> dict[tuple[str, str], Any]:

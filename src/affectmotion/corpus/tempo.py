@@ -16,14 +16,14 @@ corpus's length unit.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from affectmotion.corpus.clip import Clip, level_of
 from affectmotion.errors import ConfigError
 from affectmotion.generate.quality import walking_speed
-from affectmotion.model.context import AffectTable
+from affectmotion.model.context import AffectTable, ContextCoding
 
 TEMPO = "tempo"
 
@@ -90,6 +90,11 @@ def tempo_table(clips: Sequence[Clip]) -> AffectTable:
         raise ConfigError("no affect-labelled clip has a tempo label")
     means = {k: float(np.mean(x)) for k, x in by_zone.items()}
     return AffectTable.from_zone_means(means, min(every), max(every))
+
+
+def with_tempo_table(coding: ContextCoding, clips: Sequence[Clip]) -> ContextCoding:
+    """``coding`` with the tempo implied by the zones of ``clips`` (see :func:`tempo_table`)."""
+    return replace(coding, implied={**coding.implied, TEMPO: tempo_table(clips)})
 
 
 def label_like(checkpoint: object, clips: Sequence[Clip]) -> None:

@@ -397,7 +397,7 @@ def _without_zone_tempo(coding: Any, keep: Sequence) -> tuple[Any, list, dict]:
     their table (the held-out zone's tempo from the additive fit, not from its clips) and the
     scale for the new model's meta: nothing of the held-out zone leaks in. Otherwise the
     arguments as they are."""
-    from affectmotion.corpus.tempo import TEMPO, add_tempo, tempo_table
+    from affectmotion.corpus.tempo import TEMPO, add_tempo, with_tempo_table
 
     if TEMPO not in coding.implied:
         return coding, list(keep), {}
@@ -406,8 +406,7 @@ def _without_zone_tempo(coding: Any, keep: Sequence) -> tuple[Any, list, dict]:
         for c in keep
     ]
     scale = add_tempo(clips)
-    coding = dataclasses.replace(coding, implied={**coding.implied, TEMPO: tempo_table(clips)})
-    return coding, clips, {"tempo_scale": scale.to_dict()}
+    return with_tempo_table(coding, clips), clips, {"tempo_scale": scale.to_dict()}
 
 
 def train_crbm_baseline(
