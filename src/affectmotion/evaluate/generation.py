@@ -62,12 +62,7 @@ def _context_values(checkpoint: Any, valence: np.ndarray, arousal: np.ndarray) -
                 f"the model's context ({', '.join(names)}) has no {need!r}: it cannot be "
                 "evaluated for affect"
             )
-    coding = checkpoint.context
-    given = coding.commanded
-    out = np.zeros((*np.shape(valence), len(given)), dtype=np.float32)
-    out[..., given.index("valence")] = valence
-    out[..., given.index("arousal")] = arousal
-    return coding.complete(out, given)
+    return checkpoint.context.from_affect(valence, arousal)
 
 
 def _va(checkpoint: Any, values: np.ndarray) -> np.ndarray:

@@ -189,6 +189,15 @@ class ContextCoding:
             cols.append(self.implied[n](*va).astype(np.float32))
         return np.stack(cols, axis=-1)
 
+    def from_affect(self, valence: np.ndarray | float, arousal: np.ndarray | float) -> np.ndarray:
+        """Public values ``(..., n_dims)`` for valence and arousal alone: the implied dimensions
+        from their tables, any other dimension at 0."""
+        given = self.commanded
+        out = np.zeros((*np.broadcast_shapes(np.shape(valence), np.shape(arousal)), len(given)))
+        out[..., given.index("valence")] = valence
+        out[..., given.index("arousal")] = arousal
+        return self.complete(out, given)
+
     def decode(self, z: np.ndarray) -> np.ndarray:
         """Model context ``z`` -> public values."""
         z = np.asarray(z, dtype=np.float32)

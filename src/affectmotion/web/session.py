@@ -160,10 +160,9 @@ class Hub:
         self.name = name
         self.n_context = checkpoint.context.n_dims
         names = list(checkpoint.context.names)
-        if "valence" in names and "arousal" in names:
-            self._affect_cols = [names.index("valence"), names.index("arousal")]
-        else:
-            self._affect_cols = list(range(min(2, self.n_context)))
+        self._has_affect = "valence" in names and "arousal" in names
+        # without valence/arousal names the pad drives the first dimensions
+        self._affect_cols = list(range(min(2, self.n_context)))
         self._seeds = np.random.SeedSequence(seed)
         self._ids = itertools.count(1)
         self.guard = guard
@@ -288,13 +287,11 @@ class Hub:
         """The crowd's public context (B, L): valence and arousal where the checkpoint's
         context names them (else its first dimensions), implied dimensions (tempo) from their
         tables, 0 in any other dimension."""
+        current = np.array([s.current for s in self.members], np.float32).reshape(-1, 2)
+        if self._has_affect:
+            return self.checkpoint.context.from_affect(current[:, 0], current[:, 1])
         values = np.zeros((len(self.members), self.n_context), np.float32)
-        for i, s in enumerate(self.members):
-            values[i, self._affect_cols] = s.current[: len(self._affect_cols)]
-        coding = self.checkpoint.context
-        if coding.implied:
-            cols = [coding.names.index(n) for n in coding.commanded]
-            values = coding.complete(values[:, cols], coding.commanded)
+        values[:, self._affect_cols] = current[:, : len(self._affect_cols)]
         return values
 
     async def tick(self) -> None:
