@@ -3,7 +3,7 @@
     affectmotion train --corpus bandai-walk --data DIR --out model.npz [--config paper]
         [--epochs N] [--hidden 400 --factors 300 --order 6 --cd-steps k] [--resume]
         [--seed S] [--device cpu|cuda] [--fps 30] [--holdout auto|none|PATTERN...]
-        [--balance/--no-balance] [--phases] [--context-constant]
+        [--balance/--no-balance] [--phases] [--context-constant] [--time-scale R ...]
 
 Settings come from a TOML config (``paper`` by default, ``small`` for smoke runs, or a file);
 flags override it. The model file is a checkpoint written every ``checkpoint_every`` epochs;
@@ -48,23 +48,25 @@ _OVERRIDES = {
     "phases": ("data", "phases"),
     "holdout": ("data", "holdout"),
     "context": ("data", "context"),
+    "time_scale": ("data", "time_scales"),
 }
 
 
 def _load_clips(corpus: str, data: str | None, options: dict, progress: bool) -> tuple:
-    """The corpus at the run's fps (with ``phases``, every phase of a faster recording), and
-    with ``tempo`` among the context labels every clip labelled with its tempo and the tempo's
-    scale (else None)."""
+    """The corpus at the run's fps (with ``phases``, every phase of a faster recording; with
+    ``time_scales``, a copy of every clip at each of those playing rates), and with ``tempo``
+    among the context labels every clip labelled with its tempo and the tempo's scale (else
+    None). The scale is the recorded clips', so a copy played faster gets a higher tempo."""
     from affectmotion.corpus import load_corpus, phase_shifted
-    from affectmotion.corpus.tempo import TEMPO, add_tempo
+    from affectmotion.corpus.tempo import TEMPO, with_copies
 
     fps = float(options.get("fps", 30.0))
     if options.get("phases"):
         clips = phase_shifted(load_corpus(corpus, data, fps=None, progress=progress), fps)
     else:
         clips = load_corpus(corpus, data, fps=fps, progress=progress)
-    scale = add_tempo(clips) if TEMPO in options.get("context", ()) else None
-    return clips, scale
+    rates = options.get("time_scales") or ()
+    return with_copies(clips, rates, TEMPO in options.get("context", ()))
 
 
 def _with_tempo(coding: Any, clips: list, train_clips: list[str], scale: Any, meta: dict) -> Any:
@@ -345,6 +347,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="context labels (default: valence arousal); 'tempo' adds each clip's walking "
         "speed, which generation then takes from the affect unless it is given (beyond the "
         "paper)",
+    )
+    p.add_argument(
+        "--time-scale",
+        dest="time_scale",
+        nargs="+",
+        type=_positive_float,
+        metavar="RATE",
+        default=None,
+        help="also train on a copy of every clip played RATE times as fast, for each RATE "
+        "(e.g. 0.8 1.2; with the tempo context each state is then seen at several paces; "
+        "beyond the paper, default none)",
     )
     p.add_argument(
         "--balance",

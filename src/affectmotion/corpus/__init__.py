@@ -2,7 +2,15 @@
 
 from affectmotion.corpus.annotation import read_annotation
 from affectmotion.corpus.builtin import CORPORA, load_corpus
-from affectmotion.corpus.clip import ZONES, Clip, level_of, phase_shifted, zone_centre, zone_of
+from affectmotion.corpus.clip import (
+    ZONES,
+    Clip,
+    level_of,
+    phase_shifted,
+    time_scaled,
+    zone_centre,
+    zone_of,
+)
 from affectmotion.corpus.manifest import load_manifest
 
 __all__ = [
@@ -14,6 +22,7 @@ __all__ = [
     "load_manifest",
     "phase_shifted",
     "read_annotation",
+    "time_scaled",
     "zone_centre",
     "zone_of",
 ]

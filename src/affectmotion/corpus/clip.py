@@ -5,6 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
+from affectmotion.errors import ConfigError
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.resample import integer_ratio, resample
 from affectmotion.mocap.skeleton import Motion
@@ -91,4 +94,38 @@ def phase_shifted(clips: Sequence[Clip], fps: float) -> list[Clip]:
             labels = {**clip.labels, "phase": float(i)} if k > 1 else dict(clip.labels)
             motion = resample(clip.motion, fps, phase=i)
             out.append(replace(clip, motion=motion, labels=labels, name=name, group=group))
+    return out
+
+
+def time_scaled(clips: Sequence[Clip], rates: Sequence[float]) -> list[Clip]:
+    """A copy of every clip played ``rate`` times as fast, for each rate (beyond the paper):
+    the poses resampled by slerp at ``rate`` source frames per output frame, at the clip's own
+    fps, so the walk's cadence and speed scale by ``rate`` and its path stays the same.
+    Named ``name@x<rate>``, labelled ``time_scale``, in the clip's group so a held-out split
+    keeps them together. Training data augmentation: with rates around 1 (0.8 and 1.2, whose
+    mean is 1, keep every zone's mean speed) each affect state is seen at several paces, so a
+    tempo context can move the pace of every state, not only of those recorded at several.
+    Point (position) motions are interpolated linearly."""
+    bad = [r for r in rates if not (np.isfinite(r) and 0.25 <= r <= 4.0) or r == 1.0]
+    if bad:
+        raise ConfigError(
+            f"time scale {bad[0]:g}: rates must lie in [0.25, 4] and differ from 1 "
+            "(the original clips are kept anyway)"
+        )
+    out: list[Clip] = []
+    for rate in rates:
+        for clip in clips:
+            m = clip.motion
+            if m.n_frames < 2:
+                continue
+            motion = resample(replace(m, fps=m.fps * rate), m.fps)
+            out.append(
+                replace(
+                    clip,
+                    motion=motion,
+                    labels={**clip.labels, "time_scale": float(rate)},
+                    name=f"{clip.name}@x{rate:g}",
+                    group=clip.group or clip.name,
+                )
+            )
     return out

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from affectmotion.corpus.clip import Clip, level_of
+from affectmotion.corpus.clip import Clip, level_of, time_scaled
 from affectmotion.errors import ConfigError
 from affectmotion.generate.quality import walking_speed
 from affectmotion.model.context import AffectTable, ContextCoding
@@ -74,6 +74,20 @@ def add_tempo(clips: Sequence[Clip], scale: TempoScale | None = None) -> TempoSc
     for c in clips:
         c.labels[TEMPO] = (speeds[id(c)] - scale.mean) / scale.std
     return scale
+
+
+def with_copies(
+    clips: Sequence[Clip], rates: Sequence[float], tempo: bool
+) -> tuple[list[Clip], TempoScale | None]:
+    """``clips`` and a copy of each played at every rate (:func:`time_scaled`); with ``tempo``
+    all of them labelled on the scale of the recorded clips' speeds (so a copy played faster
+    has a higher tempo than its take), and that scale (else None)."""
+    copies = time_scaled(clips, [float(r) for r in rates])
+    scale = None
+    if tempo:
+        scale = add_tempo(clips)
+        add_tempo(copies, scale)
+    return [*clips, *copies], scale
 
 
 def tempo_table(clips: Sequence[Clip]) -> AffectTable:

@@ -361,7 +361,8 @@ def train_without_zone(
     model_cfg = checkpoint.model.config
     if getattr(checkpoint.model, "kind", "") != "fcrbm":
         raise ConfigError("--holdout-zone retrains the FCRBM; the model given is not one")
-    coding, keep, meta = _without_zone_tempo(checkpoint.context, keep)
+    rates = checkpoint.config.get("data", {}).get("time_scales") or ()
+    coding, keep, meta = _without_zone_tempo(checkpoint.context, keep, rates)
     prep = prepare_data(keep, coding, int(model_cfg.order), holdout=["none"])
     model_cfg = dataclasses.replace(model_cfg, n_visible=prep.train.n_visible)
     model = FCRBM.init(model_cfg, rng, get_backend("numpy"))
@@ -387,20 +388,21 @@ def train_without_zone(
     return dataclasses.replace(template, model=result.model)
 
 
-def _without_zone_tempo(coding: Any, keep: Sequence) -> tuple[Any, list, dict]:
-    """For a tempo model, the kept clips relabelled on their own tempo scale, the coding with
-    their table (the held-out zone's tempo from the additive fit, not from its clips) and the
-    scale for the new model's meta: nothing of the held-out zone leaks in. Otherwise the
-    arguments as they are."""
-    from affectmotion.corpus.tempo import TEMPO, add_tempo, with_tempo_table
+def _without_zone_tempo(coding: Any, keep: Sequence, rates: Sequence[float]) -> tuple:
+    """The kept clips with their copies at the checkpoint's time scales, and, for a tempo
+    model, relabelled on the kept clips' own tempo scale, the coding with their table (the
+    held-out zone's tempo from the additive fit, not from its clips) and the scale for the new
+    model's meta: nothing of the held-out zone leaks in. Otherwise the coding as it is."""
+    from affectmotion.corpus.tempo import TEMPO, with_copies, with_tempo_table
 
-    if TEMPO not in coding.implied:
-        return coding, list(keep), {}
+    tempo = TEMPO in coding.implied
     clips = [
         dataclasses.replace(c, labels={k: x for k, x in c.labels.items() if k != TEMPO})
         for c in keep
     ]
-    scale = add_tempo(clips)
+    clips, scale = with_copies(clips, rates, tempo)
+    if scale is None:
+        return coding, clips, {}
     return with_tempo_table(coding, clips), clips, {"tempo_scale": scale.to_dict()}
 
 
