@@ -210,6 +210,46 @@ def test_the_viewer_drives_a_tempo_model_from_the_pad(tempo_model: Path) -> None
     assert slow.frames_sent == fast.frames_sent == 3
 
 
+def test_a_viewer_client_sets_the_tempo_and_gives_it_back(tempo_model: Path) -> None:
+    import asyncio
+
+    from affectmotion.web.server import handle_text
+    from affectmotion.web.session import Hub
+
+    ck = load_checkpoint(tempo_model)
+    t = ck.context.implied[TEMPO]
+    hub = Hub(ck, fps=30.0, seed=1, affect_rate=1.5)
+    mover, still = hub.join(), hub.join()
+    hello = hub.hello(mover)["tempo"]
+    assert (hello["lo"], hello["hi"]) == (t.lo, t.hi) and hello["value"] is None
+    assert hello["mean"] == ck.meta["tempo_scale"]["mean"]
+    step = 1.5 / 30.0
+    seen: list[float] = []
+
+    async def ticks(n: int) -> None:
+        for _ in range(n):
+            await hub.tick()
+            seen.append(float(hub._values()[0, 2]))
+
+    asyncio.run(ticks(2))
+    assert seen[-1] == pytest.approx(t(0, 0))
+    ack = handle_text(mover, hub, '{"type": "tempo", "tempo": 2}')
+    assert ack == {"type": "ack", "tempo": 2.0, "clamped": False}
+    n = int(np.ceil((2.0 - t(0, 0)) / step)) + 2
+    asyncio.run(ticks(n))
+    # from the affect's tempo to the one asked, by at most one step a tick, never past it
+    moves = np.diff(seen[1:])
+    assert np.all(moves >= -1e-6) and np.all(moves <= step + 1e-5)
+    assert seen[-1] == pytest.approx(2.0) and mover.tempo == 2.0
+    assert hub._values()[1, 2] == pytest.approx(t(0, 0))  # the other client's is its own
+    # given back: down to the affect's tempo, then the affect's again
+    handle_text(mover, hub, '{"type": "tempo", "tempo": null}')
+    asyncio.run(ticks(n))
+    assert mover.tempo is None and seen[-1] == pytest.approx(t(0, 0))
+    assert np.all(np.abs(np.diff(seen[-n:])) <= step + 1e-5)
+    assert still.tempo is None and still.frames_sent == mover.frames_sent
+
+
 def test_a_tempo_run_resumes_to_the_weights_of_one_longer_run(data_root: Path, tmp_path) -> None:
     manifest = _manifest(data_root, tmp_path)
     common = ["train", "--corpus", str(manifest), "--config", "small", "--quiet", "--seed", "2"]

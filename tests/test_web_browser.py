@@ -9,6 +9,7 @@ A BVH file chosen in the page or dropped on it is played.
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import os
 import re
@@ -37,10 +38,10 @@ CHROMIUM_ARGS = [
 FPS = 30
 
 
-@pytest.fixture(scope="module")
-def server_url(tmp_path_factory, data_root) -> Iterator[str]:
-    model = web_model_path(tmp_path_factory, data_root)
-    cmd = [sys.executable, "-m", "affectmotion.cli", "serve", "--model", str(model)]
+@contextlib.contextmanager
+def serving(model: str) -> Iterator[str]:
+    """``affectmotion serve --model MODEL`` in a subprocess; yields its URL."""
+    cmd = [sys.executable, "-m", "affectmotion.cli", "serve", "--model", model]
     cmd += ["--port", "0", "--seed", "7", "--fps", str(FPS)]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
@@ -69,6 +70,12 @@ def server_url(tmp_path_factory, data_root) -> Iterator[str]:
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+@pytest.fixture(scope="module")
+def server_url(tmp_path_factory, data_root) -> Iterator[str]:
+    with serving(str(web_model_path(tmp_path_factory, data_root))) as url:
+        yield url
 
 
 @pytest.fixture(scope="module")
@@ -184,8 +191,45 @@ def test_page_draws_streams_and_arousal_speeds_up_the_joints(server_url, browser
     s_low, s_high = joint_speed(low, FPS), joint_speed(high, FPS)
     print(f"mean joint speed: arousal -1 {s_low:.1f}, arousal +1 {s_high:.1f} (cm/s)")
     assert s_high > 1.15 * s_low
+    # this model has no tempo context: no tempo slider
+    assert page.locator("#tempo-box").is_hidden()
     assert not errors, errors
     page.close()
+
+
+def test_the_tempo_slider_sets_the_pace_of_the_shipped_tempo_model(browser) -> None:
+    from affectmotion.model.checkpoint import load_checkpoint
+    from affectmotion.pretrained import model_path
+
+    table = load_checkpoint(model_path("bandai-walk-tempo")).context.implied["tempo"]
+    with serving("bandai-walk-tempo") as url:
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.goto(url)
+        wait_for(page, "() => window.__frames && window.__frames.length > 10", timeout=30)
+        assert page.locator("#tempo-box").is_visible()
+        slider = page.locator("#tempo")
+        assert float(slider.get_attribute("min")) == pytest.approx(table.lo)
+        assert float(slider.get_attribute("max")) == pytest.approx(table.hi)
+        assert page.locator("#tempo-auto").is_checked()
+        # at the neutral state, slowest then fastest pace the slider offers
+        speeds = []
+        for value in (table.lo, table.hi):
+            slider.fill(f"{value:.2f}")
+            assert not page.locator("#tempo-auto").is_checked()
+            assert "per second" in page.locator("#tempo-value").inner_text()
+            page.wait_for_timeout(5000)  # the tempo follows at 1.5 sd/s, then the gait
+            t0 = page.evaluate("performance.now()")
+            page.wait_for_timeout(4000)
+            speeds.append(joint_speed(frames_since(page, t0), FPS))
+        print(f"mean joint speed at tempo {table.lo:.2f} and {table.hi:.2f}: {speeds}")
+        assert speeds[1] > 1.15 * speeds[0]
+        page.locator("#tempo-auto").check()
+        assert page.locator("#tempo-value").inner_text() == "From the affect."
+        assert not errors, errors
+        page.close()
 
 
 def test_page_plays_a_chosen_and_a_dropped_bvh(server_url, browser, data_root: Path) -> None:

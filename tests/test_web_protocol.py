@@ -45,6 +45,10 @@ def test_affect_message_parsed_and_clamped() -> None:
         ('{"type": 5}', "missing_type"),
         ('{"type": "dance"}', "unknown_type"),
         ('{"type": "pause", "paused": "yes"}', "bad_type"),
+        ('{"type": "tempo"}', "missing_field"),
+        ('{"type": "tempo", "tempo": "fast"}', "bad_type"),
+        ('{"type": "tempo", "tempo": false}', "bad_type"),
+        ('{"type": "tempo", "tempo": NaN}', "bad_number"),
         ('{"type": "ping", "id": "' + "x" * 100 + '"}', "too_large"),
         ("[" * 3000 + "]" * 3000, "too_large"),
         ("[" * 2000 + "]" * 2000, "bad_json"),
@@ -57,6 +61,13 @@ def test_malformed_messages_raise_protocol_errors(text: str, code: str) -> None:
     reply = info.value.reply()
     assert reply["type"] == "error" and reply["code"] == code and reply["message"]
     json.dumps(reply)  # the reply itself is sendable
+
+
+def test_tempo_message_parsed_clamped_or_given_back_to_the_affect() -> None:
+    assert parse_message('{"type": "tempo", "tempo": -1.5}') == protocol.Tempo(-1.5, False)
+    far = parse_message('{"type": "tempo", "tempo": 1e9}')
+    assert far == protocol.Tempo(protocol.TEMPO_LIMIT, True)
+    assert parse_message('{"type": "tempo", "tempo": null}') == protocol.Tempo(None)
 
 
 def test_binary_and_oversized_messages_rejected() -> None:

@@ -352,3 +352,15 @@ def test_an_agent_that_leaves_the_models_range_is_reset(checkpoint) -> None:
             await ws.close()
 
     run(main())
+
+
+def test_a_tempo_message_to_a_model_without_tempo_is_refused(checkpoint) -> None:
+    from affectmotion.web.server import handle_text
+
+    hub = Hub(checkpoint, fps=FPS, seed=1)
+    assert not hub.has_tempo
+    session = hub.join()
+    assert hub.hello(session)["tempo"] is None
+    with pytest.raises(protocol.ProtocolError) as info:
+        handle_text(session, hub, '{"type": "tempo", "tempo": 1}')
+    assert info.value.code == "no_tempo" and session.tempo_target is None

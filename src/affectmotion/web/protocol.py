@@ -5,6 +5,9 @@ with a ``type``:
 
 - ``{"type": "affect", "valence": v, "arousal": a}``: steer the agent. Numbers only (no
   booleans, strings, NaN or infinities); values are clamped to ``[-AFFECT_LIMIT, AFFECT_LIMIT]``.
+- ``{"type": "tempo", "tempo": t}``: for a model with a tempo context, walk at tempo ``t``
+  (standard deviations of the training clips' speeds, clamped to ``[-TEMPO_LIMIT,
+  TEMPO_LIMIT]``) instead of the affect's; ``"tempo": null`` gives the pace back to the affect.
 - ``{"type": "reset"}``: restart the agent from a fresh seed window.
 - ``{"type": "pause", "paused": true|false}``: stop or resume stepping this client's agent.
 - ``{"type": "ping", "id": x}``: answered by ``{"type": "pong", "id": x, ...}``.
@@ -13,10 +16,12 @@ Anything else is answered with ``{"type": "error", "code": ..., "message": ...}`
 connection stays open (only a message larger than the server's hard limit closes it).
 
 Server -> client: a ``hello`` JSON text message once at connect (joint names, parents, fps, the
-figure's height and ground level, the session id, the affect limits), ``ack`` replies to
-``affect`` messages, ``notice`` messages (e.g. the agent was reset), and one binary message per
-frame: a 16-byte little-endian header ``uint32 frame, float32 valence, float32 arousal, float32
-step_ms`` followed by ``P * 3`` float32 joint world positions (x, y, z per point).
+figure's height and ground level, the session id, the affect limits, and for a tempo model
+``tempo``: the training range ``lo``/``hi`` and the speed scale ``mean``/``std``, else null),
+``ack`` replies to ``affect`` and ``tempo`` messages, ``notice`` messages (e.g. the agent was
+reset), and one binary message per frame: a 16-byte little-endian header ``uint32 frame,
+float32 valence, float32 arousal, float32 step_ms`` followed by ``P * 3`` float32 joint world
+positions (x, y, z per point).
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 4096
 #: Affect values are clamped to this range (the pad itself spans +-PAD_LIMIT).
 AFFECT_LIMIT = 3.0
+#: Tempo values are clamped to this range (standard deviations of the training speeds).
+TEMPO_LIMIT = 4.0
 #: The affect pad's extent in the page: [-1, 1] plus room for exaggeration.
 PAD_LIMIT = 1.5
 #: Longest ping id echoed back (characters of its JSON form).
@@ -41,7 +48,7 @@ MAX_PING_ID = 64
 
 FRAME_HEADER = struct.Struct("<Ifff")
 
-MESSAGE_TYPES = ("affect", "reset", "pause", "ping")
+MESSAGE_TYPES = ("affect", "tempo", "reset", "pause", "ping")
 
 
 class ProtocolError(ValueError):
@@ -64,6 +71,12 @@ class Affect:
 
 
 @dataclass(frozen=True)
+class Tempo:
+    tempo: float | None  # None: the tempo implied by the affect
+    clamped: bool = False
+
+
+@dataclass(frozen=True)
 class Reset:
     pass
 
@@ -78,7 +91,7 @@ class Ping:
     id: Any
 
 
-ClientMessage = Affect | Reset | Pause | Ping
+ClientMessage = Affect | Tempo | Reset | Pause | Ping
 
 
 def _reject_constant(name: str) -> float:
@@ -90,9 +103,9 @@ def clamp_affect(x: float) -> float:
     return min(max(float(x), -AFFECT_LIMIT), AFFECT_LIMIT)
 
 
-def _number(obj: dict, key: str) -> tuple[float, bool]:
+def _number(obj: dict, key: str, limit: float = AFFECT_LIMIT) -> tuple[float, bool]:
     if key not in obj:
-        raise ProtocolError("missing_field", f"affect message without {key!r}")
+        raise ProtocolError("missing_field", f"{obj['type']} message without {key!r}")
     x = obj[key]
     if isinstance(x, bool) or not isinstance(x, int | float):
         raise ProtocolError("bad_type", f"{key} must be a number, got {type(x).__name__}")
@@ -102,7 +115,7 @@ def _number(obj: dict, key: str) -> tuple[float, bool]:
         x = math.inf if obj[key] > 0 else -math.inf
     if math.isnan(x):
         raise ProtocolError("bad_number", f"{key} is NaN")
-    c = clamp_affect(x)
+    c = min(max(x, -limit), limit)
     return c, c != x
 
 
@@ -127,6 +140,11 @@ def parse_message(data: str | bytes) -> ClientMessage:
         v, cv = _number(obj, "valence")
         a, ca = _number(obj, "arousal")
         return Affect(v, a, cv or ca)
+    if kind == "tempo":
+        if obj.get("tempo", 0) is None:
+            return Tempo(None)
+        t, clamped = _number(obj, "tempo", TEMPO_LIMIT)
+        return Tempo(t, clamped)
     if kind == "reset":
         return Reset()
     if kind == "pause":

@@ -167,6 +167,13 @@ def handle_text(session: Session, hub: Hub, data: str) -> dict[str, Any] | None:
             "arousal": msg.arousal,
             "clamped": msg.clamped,
         }
+    if isinstance(msg, protocol.Tempo):
+        if not hub.has_tempo:
+            raise protocol.ProtocolError(
+                "no_tempo", "this model has no tempo context: its pace follows the affect"
+            )
+        session.set_tempo(msg.tempo)
+        return {"type": "ack", "tempo": msg.tempo, "clamped": msg.clamped}
     if isinstance(msg, protocol.Reset):
         session.request_reset()
         return None

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from affectmotion.corpus.tempo import TEMPO
 from affectmotion.errors import ConfigError
 from affectmotion.generate.agent import Crowd
 from affectmotion.generate.sampler import DEFAULT_GIBBS, DEFAULT_GUARD
@@ -100,6 +101,8 @@ class Session:
         self.rng = rng
         self.target = np.zeros(2, np.float64)  # commanded valence, arousal
         self.current = np.zeros(2, np.float64)  # what the agent runs at
+        self.tempo_target: float | None = None  # commanded tempo; None: the affect's
+        self.tempo: float | None = None  # the tempo the agent runs at; None: the affect's
         self.paused = False
         self.gone = False
         self.reset_requested = False
@@ -115,6 +118,26 @@ class Session:
 
     def set_affect(self, valence: float, arousal: float) -> None:
         self.target[:] = (protocol.clamp_affect(valence), protocol.clamp_affect(arousal))
+
+    def set_tempo(self, tempo: float | None) -> None:
+        """Walk at ``tempo`` (None: at the tempo the affect implies)."""
+        if tempo is None:
+            self.tempo_target = None
+        else:
+            self.tempo_target = min(max(float(tempo), -protocol.TEMPO_LIMIT), protocol.TEMPO_LIMIT)
+
+    def follow_tempo(self, implied: float, max_step: float) -> None:
+        """Move the running tempo towards the commanded one by at most ``max_step``, starting
+        from the affect's tempo ``implied``; without a command it goes back to ``implied`` and
+        then follows the affect again."""
+        if self.tempo_target is None and self.tempo is None:
+            return
+        start = implied if self.tempo is None else self.tempo
+        goal = implied if self.tempo_target is None else self.tempo_target
+        if abs(goal - start) <= max_step:
+            self.tempo = None if self.tempo_target is None else goal
+        else:
+            self.tempo = start + math.copysign(max_step, goal - start)
 
     def request_reset(self, reason: str = "agent reset") -> None:
         self.reset_requested = True
@@ -161,6 +184,8 @@ class Hub:
         self.n_context = checkpoint.context.n_dims
         names = list(checkpoint.context.names)
         self._has_affect = "valence" in names and "arousal" in names
+        implied = checkpoint.context.implied
+        self._tempo_col = names.index(TEMPO) if self._has_affect and TEMPO in implied else None
         # without valence/arousal names the pad drives the first dimensions
         self._affect_cols = list(range(min(2, self.n_context)))
         self._seeds = np.random.SeedSequence(seed)
@@ -219,6 +244,7 @@ class Hub:
             "affect": {"valence": float(session.target[0]), "arousal": float(session.target[1])},
             "limits": {"affect": protocol.AFFECT_LIMIT, "pad": protocol.PAD_LIMIT},
             "context": list(self.checkpoint.context.names),
+            "tempo": self._describe_tempo(session),
             "zones": sorted(self.checkpoint.seeds),
             "model": {
                 "name": self.name,
@@ -228,6 +254,24 @@ class Hub:
                 "order": cfg.order,
                 "gibbs": self.n_gibbs,
             },
+        }
+
+    @property
+    def has_tempo(self) -> bool:
+        """Whether the model has a tempo context a client may set."""
+        return self._tempo_col is not None
+
+    def _describe_tempo(self, session: Session) -> dict[str, Any] | None:
+        if self._tempo_col is None:
+            return None
+        table = self.checkpoint.context.implied[TEMPO]
+        scale = self.checkpoint.meta.get("tempo_scale") or {}
+        return {
+            "lo": table.lo,
+            "hi": table.hi,
+            "mean": scale.get("mean"),
+            "std": scale.get("std"),
+            "value": session.tempo_target,
         }
 
     # -- membership -----------------------------------------------------------------------------
@@ -286,13 +330,27 @@ class Hub:
     def _values(self) -> np.ndarray:
         """The crowd's public context (B, L): valence and arousal where the checkpoint's
         context names them (else its first dimensions), implied dimensions (tempo) from their
-        tables, 0 in any other dimension."""
+        tables unless a session set its tempo, 0 in any other dimension."""
         current = np.array([s.current for s in self.members], np.float32).reshape(-1, 2)
         if self._has_affect:
-            return self.checkpoint.context.from_affect(current[:, 0], current[:, 1])
+            values = self.checkpoint.context.from_affect(current[:, 0], current[:, 1])
+            for i, s in enumerate(self.members):
+                if s.tempo is not None:
+                    values[i, self._tempo_col] = s.tempo
+            return values
         values = np.zeros((len(self.members), self.n_context), np.float32)
         values[:, self._affect_cols] = current[:, : len(self._affect_cols)]
         return values
+
+    def _follow_tempo(self, max_step: float) -> None:
+        """Move the set tempos (and those going back to the affect's) one tick on."""
+        moving = [s for s in self.members if s.tempo_target is not None or s.tempo is not None]
+        if self._tempo_col is None or not moving:
+            return
+        current = np.array([s.current for s in moving], np.float32).reshape(-1, 2)
+        implied = self.checkpoint.context.from_affect(current[:, 0], current[:, 1])
+        for s, t in zip(moving, implied[:, self._tempo_col], strict=True):
+            s.follow_tempo(float(t), max_step)
 
     async def tick(self) -> None:
         """One tick: follow the pads, step the crowd once, queue a frame per member."""
@@ -301,6 +359,7 @@ class Hub:
             return
         for s in self.members:
             s.follow(self.affect_rate / self.fps)
+        self._follow_tempo(self.affect_rate / self.fps)
         members = list(self.members)
         values = self._values()
         loop = asyncio.get_running_loop()

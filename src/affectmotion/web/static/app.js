@@ -28,9 +28,8 @@
     connected: false,
     retryMs: 500,
     target: { valence: 0, arousal: 0 },
+    tempo: null, // the tempo set with the slider; null: the affect's
     current: null,
-    lastSent: 0,
-    sendTimer: null,
     paused: false,
     live: null, // latest live frame {frame, valence, arousal, stepMs, pos}
     file: null, // {info, pos: Float32Array, frames, fps, start}
@@ -107,6 +106,7 @@
         state.target = { valence: msg.affect.valence, arousal: msg.affect.arousal };
       }
       if (state.paused) send({ type: "pause", paused: true });
+      setupTempo(msg.tempo);
       drawPad();
     } else if (msg.type === "error") {
       showMessage("server: " + msg.message, true);
@@ -223,17 +223,60 @@
     drawPad();
   }
 
-  function sendAffect(now) {
+  // Send with fn() at most every SEND_INTERVAL_MS; the last value always goes out.
+  function throttle(fn) {
+    let last = 0;
+    let timer = null;
     const go = () => {
-      state.sendTimer = null;
-      state.lastSent = performance.now();
-      send({ type: "affect", valence: state.target.valence, arousal: state.target.arousal });
+      timer = null;
+      last = performance.now();
+      fn();
     };
-    if (now) return go();
-    const wait = SEND_INTERVAL_MS - (performance.now() - state.lastSent);
-    if (wait <= 0) go();
-    else if (!state.sendTimer) state.sendTimer = setTimeout(go, wait);
+    return (now) => {
+      if (now) return go();
+      const wait = SEND_INTERVAL_MS - (performance.now() - last);
+      if (wait <= 0) go();
+      else if (!timer) timer = setTimeout(go, wait);
+    };
   }
+
+  const sendAffect = throttle(() =>
+    send({ type: "affect", valence: state.target.valence, arousal: state.target.arousal }));
+  const sendTempo = throttle(() => send({ type: "tempo", tempo: state.tempo }));
+
+  // ---------------------------------------------------------------- tempo (tempo models only)
+  function tempoText() {
+    const t = state.hello && state.hello.tempo;
+    if (state.tempo === null || !t) return "From the affect.";
+    const x = state.tempo;
+    let text = (x >= 0 ? "+" : "") + x.toFixed(2) + " sd";
+    if (t.mean !== null && t.std !== null) text += ", about " + Math.round(t.mean + x * t.std) + " per second";
+    return text + ".";
+  }
+
+  function setupTempo(t) {
+    $("tempo-box").hidden = !t;
+    if (!t) return;
+    const slider = $("tempo");
+    slider.min = String(t.lo);
+    slider.max = String(t.hi);
+    if (state.tempo !== null) sendTempo(true); // a reconnect keeps the chosen tempo
+    else slider.value = String(Math.min(Math.max(0, t.lo), t.hi));
+    $("tempo-auto").checked = state.tempo === null;
+    $("tempo-value").textContent = tempoText();
+  }
+
+  $("tempo").addEventListener("input", (ev) => {
+    state.tempo = parseFloat(ev.target.value);
+    $("tempo-auto").checked = false;
+    $("tempo-value").textContent = tempoText();
+    sendTempo(false);
+  });
+  $("tempo-auto").addEventListener("change", (ev) => {
+    state.tempo = ev.target.checked ? null : parseFloat($("tempo").value);
+    $("tempo-value").textContent = tempoText();
+    sendTempo(true);
+  });
 
   function padEvent(ev) {
     const r = pad.getBoundingClientRect();
