@@ -79,18 +79,14 @@ def test_the_copies_train_on_the_takes_scale_and_stay_with_their_takes(
     # the tempo scale is the recorded takes' (all of them, held-out ones too, as without copies)
     scale = add_tempo(walk_clips(data_root))
     assert ck.meta["tempo_scale"] == pytest.approx(scale.to_dict())
-    # the table's zones keep the takes' mean tempo (0.8 and 1.2 average to 1) and its bounds
-    # reach the slowest and the fastest copy, so an exaggerated state may ask for their pace
+    # the table is the recorded takes': the copies widen neither its zones nor its bounds, so
+    # an exaggerated state asks for no pace beyond a recorded one
     recorded = walk_clips(data_root)
     add_tempo(recorded)
     recorded = [c for c in recorded if c.name in names]
-    plain, table = tempo_table(recorded), ck.context.implied[TEMPO]
-    np.testing.assert_allclose(np.asarray(table.values), np.asarray(plain.values), atol=0.02)
-    slowest = min(scale.mean + c.labels[TEMPO] * scale.std for c in recorded)
-    assert scale.speed(table.lo) == pytest.approx(0.8 * slowest, rel=0.02)
-    assert table.lo < plain.lo and table.hi > plain.hi
-    v, a = np.meshgrid(np.linspace(-3, 3, 13), np.linspace(-3, 3, 13))
-    assert table(v, a).min() < plain.lo and table(v, a).max() > plain.hi
+    assert ck.context.implied[TEMPO] == tempo_table(recorded)
+    copies = [c for c in time_scaled(recorded, [0.8]) if c.zone == "LVLA"]
+    assert tempo_table(recorded + copies) == tempo_table(recorded)
     assert np.all(np.isfinite(generate(ck, constant(-1.5, -1.5), 20, rng=0).rows))
 
 

@@ -17,6 +17,10 @@ LEVEL_CODES = {-1: "L", 0: "N", 1: "H"}
 ZONES = [f"{v}V{a}A" for v in "HNL" for a in "HNL"]
 
 
+#: the label of a copy made by :func:`time_scaled`: its playing rate
+TIME_SCALE = "time_scale"
+
+
 def level_of(value: float) -> int:
     """Affect level of a value in [-1, 1]: -1 below -1/3, +1 above 1/3, else 0."""
     if value > 1.0 / 3.0:
@@ -101,10 +105,10 @@ def time_scaled(clips: Sequence[Clip], rates: Sequence[float]) -> list[Clip]:
     """A copy of every clip played ``rate`` times as fast, for each rate (beyond the paper):
     the poses resampled by slerp at ``rate`` source frames per output frame, at the clip's own
     fps, so the walk's cadence and speed scale by ``rate`` and its path stays the same.
-    Named ``name@x<rate>``, labelled ``time_scale``, in the clip's group so a held-out split
-    keeps them together. Training data augmentation: with rates around 1 (0.8 and 1.2, whose
-    mean is 1, keep every zone's mean speed) each affect state is seen at several paces, so a
-    tempo context can move the pace of every state, not only of those recorded at several.
+    Named ``name@x<rate>``, labelled :data:`TIME_SCALE`, in the clip's group so a held-out split
+    keeps them together. Training data augmentation: with rates around 1 each affect state is
+    seen at several paces, so a tempo context can move the pace of every state, not only of
+    those recorded at several.
     Point (position) motions are interpolated linearly."""
     bad = [r for r in rates if not (np.isfinite(r) and 0.25 <= r <= 4.0) or r == 1.0]
     if bad:
@@ -123,7 +127,7 @@ def time_scaled(clips: Sequence[Clip], rates: Sequence[float]) -> list[Clip]:
                 replace(
                     clip,
                     motion=motion,
-                    labels={**clip.labels, "time_scale": float(rate)},
+                    labels={**clip.labels, TIME_SCALE: float(rate)},
                     name=f"{clip.name}@x{rate:g}",
                     group=clip.group or clip.name,
                 )

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from affectmotion.corpus.clip import Clip, level_of, time_scaled
+from affectmotion.corpus.clip import TIME_SCALE, Clip, level_of, time_scaled
 from affectmotion.errors import ConfigError
 from affectmotion.generate.quality import walking_speed
 from affectmotion.model.context import AffectTable, ContextCoding
@@ -93,15 +93,18 @@ def with_copies(
 def tempo_table(clips: Sequence[Clip]) -> AffectTable:
     """The mean tempo of each affect zone of ``clips`` (labelled by :func:`add_tempo`), a
     zone without clips filled by the additive fit, bounded by the slowest and the fastest
-    clip."""
+    clip. Time-scaled copies (:func:`~affectmotion.corpus.clip.time_scaled`) do not count:
+    the affect implies the paces that were recorded, and an exaggerated state none slower or
+    faster than a recorded take; the copies only teach the model to walk at other paces when
+    asked."""
     by_zone: dict[tuple[int, int], list[float]] = {}
     for c in clips:
-        if c.labelled and TEMPO in c.labels:
+        if c.labelled and TEMPO in c.labels and TIME_SCALE not in c.labels:
             key = (level_of(c.valence), level_of(c.arousal))
             by_zone.setdefault(key, []).append(float(c.labels[TEMPO]))
     every = [x for xs in by_zone.values() for x in xs]
     if not every:
-        raise ConfigError("no affect-labelled clip has a tempo label")
+        raise ConfigError("no recorded affect-labelled clip has a tempo label")
     means = {k: float(np.mean(x)) for k, x in by_zone.items()}
     return AffectTable.from_zone_means(means, min(every), max(every))
 
