@@ -206,7 +206,7 @@ def test_seed_set_checks_shapes() -> None:
     [
         ("bandai-walk", 600, ("valence", "arousal")),
         ("bandai-walk-2000", 2000, ("valence", "arousal")),
-        ("bandai-walk-tempo", 600, ("valence", "arousal", "tempo")),
+        ("bandai-walk-tempo", 250, ("valence", "arousal", "tempo")),
         ("moda-positions", 600, ("valence", "arousal")),
     ],
 )

@@ -258,13 +258,11 @@ def trained(data_root: Path, request, tmp_path_factory):
 
 
 # The shipped models pass these checks (the model card has the 10-minute figures) except one
-# ramp each, measured: after LVLA -> HVHA the default model's sad, slow gait persists, and after
-# NVLA -> NVHA this run of the tempo model keeps a normal walk's speed (112 cm/s against NVHA's
-# 154; the bench's run with another seed reaches it), so the new state's speed is not reached
-# within 2 s (nor in the bench's 10 s). Any other failure is a regression, not a known limit.
+# ramp, measured: after LVLA -> HVHA the default model's sad, slow gait persists, so the new
+# state's speed is not reached within 2 s (nor in the bench's 10 s). The tempo model, trained on
+# time-scaled copies, passes both ramps. Any other failure is a regression, not a known limit.
 PRETRAINED_KNOWN_FAILURES = {
     "test_transitions_are_smooth_and_reach_the_new_speed[bandai-walk-pair1]",
-    "test_transitions_are_smooth_and_reach_the_new_speed[bandai-walk-tempo-pair0]",
 }
 PRETRAINED_LIMIT = (
     "a measured limit of the shipped pretrained model (model card, 'Known limits'): after "

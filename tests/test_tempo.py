@@ -250,6 +250,29 @@ def test_a_viewer_client_sets_the_tempo_and_gives_it_back(tempo_model: Path) -> 
     assert still.tempo is None and still.frames_sent == mover.frames_sent
 
 
+@pytest.mark.parametrize("valence", [-1.0, 0.0, 1.0])
+def test_the_shipped_tempo_model_walks_faster_with_arousal_and_with_tempo(valence: float) -> None:
+    """The shipped tempo model (trained with time-scaled copies): at every valence the walking
+    speed rises with commanded arousal, and at a given affect with a given tempo."""
+    from affectmotion.generate import quality as Q
+    from affectmotion.generate.export import generation_motions
+    from affectmotion.pretrained import model_path
+
+    ck = load_checkpoint(model_path("bandai-walk-tempo"))
+
+    def speed(*state: float) -> float:
+        with np.errstate(all="ignore"):
+            gen = generate(ck, constant(*state, names=ck.context.names[: len(state)]), 390,
+                           count=2, rng=0)  # fmt: skip
+        return float(np.mean([Q.walking_speed(m.slice(90, 390)).mean()
+                              for m in generation_motions(ck, gen)]))  # fmt: skip
+
+    by_arousal = [speed(valence, a) for a in (-1.0, 0.0, 1.0)]
+    assert np.all(np.diff(by_arousal) > 0), by_arousal
+    by_tempo = [speed(valence, 0.0, t) for t in (-2.0, 0.0, 2.0)]
+    assert np.all(np.diff(by_tempo) > 0), by_tempo
+
+
 def test_a_tempo_run_resumes_to_the_weights_of_one_longer_run(data_root: Path, tmp_path) -> None:
     manifest = _manifest(data_root, tmp_path)
     common = ["train", "--corpus", str(manifest), "--config", "small", "--quiet", "--seed", "2"]
