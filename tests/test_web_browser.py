@@ -225,7 +225,7 @@ def test_the_tempo_slider_sets_the_pace_of_the_shipped_tempo_model(browser) -> N
             page.wait_for_timeout(4000)
             speeds.append(joint_speed(frames_since(page, t0), FPS))
         print(f"mean joint speed at tempo {table.lo:.2f} and {table.hi:.2f}: {speeds}")
-        assert speeds[1] > 1.15 * speeds[0]
+        assert speeds[1] > 1.5 * speeds[0]
         page.locator("#tempo-auto").check()
         assert page.locator("#tempo-value").inner_text() == "From the affect."
         assert not errors, errors
