@@ -145,12 +145,20 @@ def settled_frames(page, arousal: float, seconds: float) -> list[dict]:
     return frames_since(page, t0)
 
 
-def test_page_draws_streams_and_arousal_speeds_up_the_joints(server_url, browser) -> None:
+def open_page(browser, url: str, console: bool = True) -> tuple:
+    """A new page at ``url`` and the list its script errors (and, with ``console``, its
+    console errors) are collected in."""
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    page.goto(server_url)
+    if console:
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.goto(url)
+    return page, errors
+
+
+def test_page_draws_streams_and_arousal_speeds_up_the_joints(server_url, browser) -> None:
+    page, errors = open_page(browser, server_url)
     wait_for(page, "() => window.__frames && window.__frames.length > 40", timeout=30)
     assert page.locator("#conn").get_attribute("data-state") == "open"
 
@@ -203,11 +211,7 @@ def test_the_tempo_slider_sets_the_pace_of_the_shipped_tempo_model(browser) -> N
 
     table = load_checkpoint(model_path("bandai-walk-tempo")).context.implied["tempo"]
     with serving("bandai-walk-tempo") as url:
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        page.goto(url)
+        page, errors = open_page(browser, url)
         wait_for(page, "() => window.__frames && window.__frames.length > 10", timeout=30)
         assert page.locator("#tempo-box").is_visible()
         slider = page.locator("#tempo")
@@ -234,10 +238,7 @@ def test_the_tempo_slider_sets_the_pace_of_the_shipped_tempo_model(browser) -> N
 
 def test_page_plays_a_chosen_and_a_dropped_bvh(server_url, browser, data_root: Path) -> None:
     path = data_root / "bandai/dataset-1/data/dataset-1_walk_sad_001.bvh"
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(server_url)
+    page, errors = open_page(browser, server_url, console=False)
     wait_for(page, "() => window.__frames && window.__frames.length > 5", timeout=30)
     page.set_input_files("#file", str(path))
     wait_for(page, "() => document.getElementById('mode').dataset.mode === 'file'")
