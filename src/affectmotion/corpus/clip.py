@@ -108,8 +108,7 @@ def time_scaled(clips: Sequence[Clip], rates: Sequence[float]) -> list[Clip]:
     Named ``name@x<rate>``, labelled :data:`TIME_SCALE`, in the clip's group so a held-out split
     keeps them together. Training data augmentation: with rates around 1 each affect state is
     seen at several paces, so a tempo context can move the pace of every state, not only of
-    those recorded at several.
-    Point (position) motions are interpolated linearly."""
+    those recorded at several. Point (position) motions are interpolated linearly."""
     bad = [r for r in rates if not (np.isfinite(r) and 0.25 <= r <= 4.0) or r == 1.0]
     if bad:
         raise ConfigError(

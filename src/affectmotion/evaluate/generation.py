@@ -362,7 +362,7 @@ def train_without_zone(
     if getattr(checkpoint.model, "kind", "") != "fcrbm":
         raise ConfigError("--holdout-zone retrains the FCRBM; the model given is not one")
     rates = checkpoint.config.get("data", {}).get("time_scales") or ()
-    coding, keep, meta = _without_zone_tempo(checkpoint.context, keep, rates)
+    coding, keep, meta = _kept_clips_and_coding(checkpoint.context, keep, rates)
     prep = prepare_data(keep, coding, int(model_cfg.order), holdout=["none"])
     model_cfg = dataclasses.replace(model_cfg, n_visible=prep.train.n_visible)
     model = FCRBM.init(model_cfg, rng, get_backend("numpy"))
@@ -388,7 +388,7 @@ def train_without_zone(
     return dataclasses.replace(template, model=result.model)
 
 
-def _without_zone_tempo(coding: Any, keep: Sequence, rates: Sequence[float]) -> tuple:
+def _kept_clips_and_coding(coding: Any, keep: Sequence, rates: Sequence[float]) -> tuple:
     """The kept clips with their copies at the checkpoint's time scales, and, for a tempo
     model, relabelled on the kept clips' own tempo scale, the coding with their table (the
     held-out zone's tempo from the additive fit, not from its clips) and the scale for the new
