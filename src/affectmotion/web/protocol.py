@@ -98,9 +98,10 @@ def _reject_constant(name: str) -> float:
     raise ProtocolError("bad_number", f"{name} is not a number this protocol accepts")
 
 
-def clamp_affect(x: float) -> float:
-    """``x`` limited to ``[-AFFECT_LIMIT, AFFECT_LIMIT]``."""
-    return min(max(float(x), -AFFECT_LIMIT), AFFECT_LIMIT)
+def clamp(x: float, limit: float = AFFECT_LIMIT) -> float:
+    """``x`` limited to ``[-limit, limit]`` (by default the affect's; ``TEMPO_LIMIT`` for a
+    tempo)."""
+    return min(max(float(x), -limit), limit)
 
 
 def _number(obj: dict, key: str, limit: float = AFFECT_LIMIT) -> tuple[float, bool]:
@@ -115,7 +116,7 @@ def _number(obj: dict, key: str, limit: float = AFFECT_LIMIT) -> tuple[float, bo
         x = math.inf if obj[key] > 0 else -math.inf
     if math.isnan(x):
         raise ProtocolError("bad_number", f"{key} is NaN")
-    c = min(max(x, -limit), limit)
+    c = clamp(x, limit)
     return c, c != x
 
 

@@ -117,14 +117,11 @@ class Session:
         self.connected_at = time.monotonic()
 
     def set_affect(self, valence: float, arousal: float) -> None:
-        self.target[:] = (protocol.clamp_affect(valence), protocol.clamp_affect(arousal))
+        self.target[:] = (protocol.clamp(valence), protocol.clamp(arousal))
 
     def set_tempo(self, tempo: float | None) -> None:
         """Walk at ``tempo`` (None: at the tempo the affect implies)."""
-        if tempo is None:
-            self.tempo_target = None
-        else:
-            self.tempo_target = min(max(float(tempo), -protocol.TEMPO_LIMIT), protocol.TEMPO_LIMIT)
+        self.tempo_target = None if tempo is None else protocol.clamp(tempo, protocol.TEMPO_LIMIT)
 
     def follow_tempo(self, implied: float, max_step: float) -> None:
         """Move the running tempo towards the commanded one by at most ``max_step``, starting
