@@ -324,41 +324,36 @@ class Hub:
         ms = (time.perf_counter() - t0) * 1000.0
         return poses.positions, poses.root_position, poses.heading, ms
 
-    def _values(self) -> np.ndarray:
+    def _values(self, tempo_step: float | None = None) -> np.ndarray:
         """The crowd's public context (B, L): valence and arousal where the checkpoint's
         context names them (else its first dimensions), implied dimensions (tempo) from their
-        tables unless a session set its tempo, 0 in any other dimension."""
+        tables unless a session set its tempo, 0 in any other dimension. With ``tempo_step``
+        (one tick's), each set tempo first moves that far on from the one it runs at (or from
+        the affect's) towards the one asked (or back to the affect's)."""
         current = np.array([s.current for s in self.members], np.float32).reshape(-1, 2)
         if self._has_affect:
             values = self.checkpoint.context.from_affect(current[:, 0], current[:, 1])
-            for i, s in enumerate(self.members):
-                if s.tempo is not None:
-                    values[i, self._tempo_col] = s.tempo
+            if self._tempo_col is not None:
+                for s, row in zip(self.members, values, strict=True):
+                    if tempo_step is not None:
+                        s.follow_tempo(float(row[self._tempo_col]), tempo_step)
+                    if s.tempo is not None:
+                        row[self._tempo_col] = s.tempo
             return values
         values = np.zeros((len(self.members), self.n_context), np.float32)
         values[:, self._affect_cols] = current[:, : len(self._affect_cols)]
         return values
-
-    def _follow_tempo(self, max_step: float) -> None:
-        """Move the set tempos (and those going back to the affect's) one tick on."""
-        moving = [s for s in self.members if s.tempo_target is not None or s.tempo is not None]
-        if self._tempo_col is None or not moving:
-            return
-        current = np.array([s.current for s in moving], np.float32).reshape(-1, 2)
-        implied = self.checkpoint.context.from_affect(current[:, 0], current[:, 1])
-        for s, t in zip(moving, implied[:, self._tempo_col], strict=True):
-            s.follow_tempo(float(t), max_step)
 
     async def tick(self) -> None:
         """One tick: follow the pads, step the crowd once, queue a frame per member."""
         self._sync()
         if not self.members:
             return
+        step = self.affect_rate / self.fps
         for s in self.members:
-            s.follow(self.affect_rate / self.fps)
-        self._follow_tempo(self.affect_rate / self.fps)
+            s.follow(step)
         members = list(self.members)
-        values = self._values()
+        values = self._values(tempo_step=step)
         loop = asyncio.get_running_loop()
         pos, root, heading, ms = await loop.run_in_executor(self._executor, self._step, values)
         self.step_ms.append(ms)
