@@ -77,12 +77,11 @@ def test_the_copies_train_on_the_takes_scale_and_stay_with_their_takes(
     assert names == {f"{c.name}{s}" for c in takes for s in ("", "@x0.8", "@x1.2")}
     assert held and all(n.split("@")[0].endswith("_002") for n in held) and len(held) % 3 == 0
     # the tempo scale is the recorded takes' (all of them, held-out ones too, as without copies)
-    scale = add_tempo(walk_clips(data_root))
+    recorded = walk_clips(data_root)
+    scale = add_tempo(recorded)
     assert ck.meta["tempo_scale"] == pytest.approx(scale.to_dict())
     # the table is the recorded takes': the copies widen neither its zones nor its bounds, so
     # an exaggerated state asks for no pace beyond a recorded one
-    recorded = walk_clips(data_root)
-    add_tempo(recorded)
     recorded = [c for c in recorded if c.name in names]
     assert ck.context.implied[TEMPO] == tempo_table(recorded)
     copies = [c for c in time_scaled(recorded, [0.8]) if c.zone == "LVLA"]

@@ -17,7 +17,8 @@ connection stays open (only a message larger than the server's hard limit closes
 
 Server -> client: a ``hello`` JSON text message once at connect (joint names, parents, fps, the
 figure's height and ground level, the session id, the affect limits, and for a tempo model
-``tempo``: the training range ``lo``/``hi`` and the speed scale ``mean``/``std``, else null),
+``tempo``: the training range ``lo``/``hi``, the speed scale ``mean``/``std`` and the tempo
+the session has set, ``value`` (null: the affect's); else null),
 ``ack`` replies to ``affect`` and ``tempo`` messages, ``notice`` messages (e.g. the agent was
 reset), and one binary message per frame: a 16-byte little-endian header ``uint32 frame,
 float32 valence, float32 arousal, float32 step_ms`` followed by ``P * 3`` float32 joint world
