@@ -2,7 +2,7 @@
 transitions.
 
     python benchmarks/bench_generate.py speed [--threads 1] [--model M]
-    python benchmarks/bench_generate.py stability --model M [--frames 18000] [--data DIR]
+    python benchmarks/bench_generate.py stability --model M [--frames 18000] [--streams K]
     python benchmarks/bench_generate.py control --model M [--data DIR]
     python benchmarks/bench_generate.py tempo --model M      (a model with a tempo context)
     python benchmarks/bench_generate.py transitions --model M [--data DIR]
@@ -32,6 +32,7 @@ def _args() -> argparse.Namespace:
     p.add_argument("--model", help="trained checkpoint (required except for speed)")
     p.add_argument("--data", default=None, help="data root (default: ../shared/data)")
     p.add_argument("--frames", type=int, default=18000, help="frames per stability run")
+    p.add_argument("--streams", type=int, default=1, help="stability streams per state")
     p.add_argument("--threads", type=int, default=None, help="BLAS threads (set before NumPy)")
     p.add_argument("--seconds", type=float, default=3.0, help="time per speed measurement")
     p.add_argument("--seed", type=int, default=0)
@@ -221,29 +222,48 @@ def states() -> dict[str, tuple[float, float]]:
     return out
 
 
-def stability(ckpt, ref: Q.Reference, frames: int, seed: int) -> bool:
-    print(f"stability: {frames} frames ({frames / ckpt.representation.fps_ / 60:.1f} min) each")
-    ok_all = True
+def stability(ckpt, ref: Q.Reference, frames: int, seed: int, streams: int = 1) -> bool:
+    """Every state's ``streams`` independent streams (one batch, each seeded from its own pick
+    of the nearest zone's windows) must stay bounded, walking and moving; a state's line shows
+    its worst stream and names the seed windows of those that fail."""
+    print(
+        f"stability: {frames} frames ({frames / ckpt.representation.fps_ / 60:.1f} min) each, "
+        f"{streams} stream{'s' if streams > 1 else ''} per state"
+    )
+    ok_all, n_bad_all = True, 0
     for name, (v, a) in states().items():
         t0 = time.perf_counter()
         with np.errstate(all="ignore"):
-            gen = generate(ckpt, constant(v, a), frames, rng=seed, progress=False)
-        if not np.all(np.isfinite(gen.rows)):
-            bad = int(np.argmax(~np.isfinite(gen.rows[0]).all(axis=1)))
-            print(f"  {name:6s} ({v:+.1f}, {a:+.1f}): DIVERGED (NaN/inf from frame {bad})")
-            ok_all = False
-            continue
-        m = generation_motions(ckpt, gen)[0]
-        s = Q.stability(m, ref)
-        ok_all &= s.ok
-        print(
-            f"  {name:6s} ({v:+.1f}, {a:+.1f}): {'ok  ' if s.ok else 'FAIL'} "
-            f"worst excursion {s.worst_excess:6.2f} of the 3x box, slowest second "
-            f"{s.min_speed:5.2f} x training speed, stillest second {s.min_variance:5.2f} x "
-            f"training variance, mean speed {Q.walking_speed(m).mean():6.1f}/s "
-            f"({time.perf_counter() - t0:.0f} s)"
-        )
-    print(f"stability: {'all ok' if ok_all else 'NOT all ok'}")
+            gen = generate(ckpt, constant(v, a), frames, count=streams, rng=seed, progress=False)
+        checks, speeds, failed = [], [], []
+        for i, m in enumerate(generation_motions(ckpt, gen)):
+            if not np.all(np.isfinite(gen.rows[i])):
+                bad = int(np.argmax(~np.isfinite(gen.rows[i]).all(axis=1)))
+                failed.append(f"{gen.sources[i]} (DIVERGED: NaN/inf from frame {bad})")
+                continue
+            s = Q.stability(m, ref)
+            checks.append(s)
+            speeds.append(Q.walking_speed(m).mean())
+            if not s.ok:
+                failed.append(gen.sources[i])
+        ok = not failed
+        ok_all &= ok
+        n_bad_all += len(failed)
+        line = f"  {name:6s} ({v:+.1f}, {a:+.1f}): {'ok  ' if ok else 'FAIL'} "
+        if streams > 1:
+            line += f"{streams - len(failed)} of {streams} streams, "
+        if checks:
+            line += (
+                f"worst excursion {max(c.worst_excess for c in checks):6.2f} of the 3x box, "
+                f"slowest second {min(c.min_speed for c in checks):5.2f} x training speed, "
+                f"stillest second {min(c.min_variance for c in checks):5.2f} x training "
+                f"variance, mean speed {np.mean(speeds):6.1f}/s "
+            )
+        print(line + f"({time.perf_counter() - t0:.0f} s)")
+        if failed and streams > 1:
+            print(f"         failing streams' seeds: {', '.join(failed)}")
+    total = len(states()) * streams
+    print(f"stability: {'all ok' if ok_all else 'NOT all ok'} ({total - n_bad_all} of {total})")
     return ok_all
 
 
@@ -415,7 +435,7 @@ def main() -> int:
     motions = training_motions(ckpt, args.data) if needs_ref else []
     ref = training_reference(ckpt, motions) if needs_ref else None
     if args.what in ("stability", "all"):
-        results["stability"] = stability(ckpt, ref, args.frames, args.seed)
+        results["stability"] = stability(ckpt, ref, args.frames, args.seed, args.streams)
     if args.what in ("control", "all"):
         results["control"] = control(ckpt, args.seed)
     if args.what == "tempo" or (args.what == "all" and TEMPO in ckpt.context.names):
