@@ -14,6 +14,11 @@ and 512 agents (total frames/s), each against the plain NumPy loop over the mode
 the same run; then ``Crowd.step`` with its decoded poses (the shipped model unless ``--model``).
 The other checks need a trained checkpoint; the training reference (joint ranges,
 speeds, pose variance, largest frame-to-frame change) comes from the checkpoint's training clips.
+``stability --streams K`` runs K streams per state, each seeded from its own pick of the
+nearest zone's windows, and names the seeds of those that fail (a model can carry a take's
+posture from its seed for ever). ``transitions`` takes the new state's speed band from 4
+streams of it, since a state whose takes differ (NVLA's tired and exhausted walks) has no one
+stream's pace.
 ``--threads N`` sets the BLAS thread count before NumPy loads (on a shared 2-core machine,
 multi-threaded BLAS spins against the other processes: 1 thread is usually fastest).
 """
@@ -346,18 +351,22 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
         sa, sb = zone_centre(a), zone_centre(b)
         with np.errstate(all="ignore"):
             gen = generate(ckpt, transition(sa, sb, hold, ramp), hold + ramp + after, rng=seed)
-            tgt = generate(ckpt, constant(*sb), 30 * round(fps), rng=seed + 1)
+            tgt = generate(ckpt, constant(*sb), 30 * round(fps), count=4, rng=seed + 1)
         if not (np.all(np.isfinite(gen.rows)) and np.all(np.isfinite(tgt.rows))):
             print(f"  {a} -> {b}: DIVERGED")
             ok_all = False
             continue
         m = generation_motions(ckpt, gen)[0]
-        target = Q.per_second_speed(generation_motions(ckpt, tgt)[0].slice(90, 30 * round(fps)))
+        # the new state's speed over 4 streams of it: a state whose takes differ (NVLA's tired
+        # and exhausted walks) is not one stream's pace
+        target = np.concatenate(
+            [Q.per_second_speed(t.slice(90, t.n_frames)) for t in generation_motions(ckpt, tgt)]
+        )
         change = Q.frame_change(m)[hold - 1 : hold + ramp]
         speed = Q.walking_speed(m)
         win = round(fps)
         end = hold + ramp
-        # the target state's speed: its 10-90 % band of 1-s means, at least +-15 % of the mean
+        # the target band: the 10-90 % band of those 1-s means, at least +-15 % of their mean
         lo = min(np.percentile(target, 10), 0.85 * target.mean())
         hi = max(np.percentile(target, 90), 1.15 * target.mean())
         reached = None

@@ -322,13 +322,16 @@ def test_transitions_are_smooth_and_reach_the_new_speed(quality_model, reference
     hold, ramp, after = 90, 60, 150
     with np.errstate(all="ignore"):
         gen = generate(trained, transition(start, end, hold, ramp), hold + ramp + after, rng=1)
-        tgt = generate(trained, constant(*end), 600, rng=2)
+        tgt = generate(trained, constant(*end), 600, count=4, rng=2)
     assert np.all(np.isfinite(gen.rows)) and np.all(np.isfinite(tgt.rows))
     m = generation_motions(trained, gen)[0]
     change = Q.frame_change(m)[hold - 1 : hold + ramp]
     assert change.max() <= reference.max_change
-    target = Q.per_second_speed(generation_motions(trained, tgt)[0].slice(90, 600))
-    # the target state's speed: its 10-90 % band of 1-s means, at least +-15 % of the mean
+    # the new state's speed over 4 streams of it: its 10-90 % band of 1-s means, at least
+    # +-15 % of their mean
+    target = np.concatenate(
+        [Q.per_second_speed(t.slice(90, 600)) for t in generation_motions(trained, tgt)]
+    )
     lo = min(np.percentile(target, 10), 0.85 * target.mean())
     hi = max(np.percentile(target, 90), 1.15 * target.mean())
     speed = Q.walking_speed(m)
