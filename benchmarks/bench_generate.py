@@ -265,7 +265,7 @@ def stability(ckpt, ref: Q.Reference, frames: int, seed: int, streams: int = 1) 
                 f"variance, mean speed {np.mean(speeds):6.1f}/s "
             )
         print(line + f"({time.perf_counter() - t0:.0f} s)")
-        if failed and streams > 1:
+        if failed:
             print(f"         failing streams' seeds: {', '.join(failed)}")
     total = len(states()) * streams
     print(f"stability: {'all ok' if ok_all else 'NOT all ok'} ({total - n_bad_all} of {total})")
