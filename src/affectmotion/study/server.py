@@ -322,8 +322,13 @@ def create_app(
     return app
 
 
+STOP_SECONDS = 5.0
+
+
 async def _serve(app: web.Application, host: str, port: int, admin_token: str | None) -> None:
-    runner = web.AppRunner(app, access_log=None)
+    # on Ctrl-C, requests in flight (a rating being stored takes milliseconds) get this long to
+    # finish before the server stops; aiohttp's default would hold the terminal for 60 s
+    runner = web.AppRunner(app, access_log=None, shutdown_timeout=STOP_SECONDS)
     await runner.setup()
     site = web.TCPSite(runner, host, port)
     await site.start()
