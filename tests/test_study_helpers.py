@@ -133,8 +133,10 @@ class ServerProcess:
         self.port = int(port)
 
     def stop(self) -> None:
+        # SIGTERM, not SIGINT: a test run started in the background (``cmd &`` in a script)
+        # passes SIGINT on ignored, and the server would never see it
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
+            self.proc.send_signal(signal.SIGTERM)
             try:
                 self.proc.wait(timeout=10)
             except subprocess.TimeoutExpired:

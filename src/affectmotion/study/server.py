@@ -17,6 +17,7 @@ import json
 import math
 import re
 import secrets
+import signal
 import sys
 from collections.abc import Awaitable, Callable
 from pathlib import Path
@@ -355,6 +356,10 @@ async def _serve(app: web.Application, host: str, port: int, admin_token: str | 
         await runner.cleanup()
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def run_server(
     study_dir: str | Path,
     db_path: str | Path | None = None,
@@ -364,10 +369,12 @@ def run_server(
     admin_token: str | None = None,
     seed: int | None = None,
 ) -> None:
-    """Serve the questionnaire until interrupted (port 0 picks a free port, printed at start)."""
+    """Serve the questionnaire until interrupted (Ctrl-C, or SIGTERM from a service manager:
+    both stop it cleanly, the database closed); port 0 picks a free port, printed at start."""
     if admin_token == "random":
         admin_token = secrets.token_urlsafe(18)
     app = create_app(study_dir, db_path, admin_token=admin_token, rng=np.random.default_rng(seed))
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         asyncio.run(_serve(app, host, port, admin_token))
     except OSError as exc:
