@@ -357,18 +357,11 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
             ok_all = False
             continue
         m = generation_motions(ckpt, gen)[0]
-        # the new state's speed over 4 streams of it: a state whose takes differ (NVLA's tired
-        # and exhausted walks) is not one stream's pace
-        target = np.concatenate(
-            [Q.per_second_speed(t.slice(90, t.n_frames)) for t in generation_motions(ckpt, tgt)]
-        )
+        lo, hi = Q.speed_band(generation_motions(ckpt, tgt), skip=90)  # the new state's pace
         change = Q.frame_change(m)[hold - 1 : hold + ramp]
         speed = Q.walking_speed(m)
         win = round(fps)
         end = hold + ramp
-        # the target band: the 10-90 % band of those 1-s means, at least +-15 % of their mean
-        lo = min(np.percentile(target, 10), 0.85 * target.mean())
-        hi = max(np.percentile(target, 90), 1.15 * target.mean())
         reached = None
         for t in range(end, len(speed) - win):
             if lo <= speed[t : t + win].mean() <= hi:

@@ -327,13 +327,7 @@ def test_transitions_are_smooth_and_reach_the_new_speed(quality_model, reference
     m = generation_motions(trained, gen)[0]
     change = Q.frame_change(m)[hold - 1 : hold + ramp]
     assert change.max() <= reference.max_change
-    # the new state's speed over 4 streams of it: its 10-90 % band of 1-s means, at least
-    # +-15 % of their mean
-    target = np.concatenate(
-        [Q.per_second_speed(t.slice(90, 600)) for t in generation_motions(trained, tgt)]
-    )
-    lo = min(np.percentile(target, 10), 0.85 * target.mean())
-    hi = max(np.percentile(target, 90), 1.15 * target.mean())
+    lo, hi = Q.speed_band(generation_motions(trained, tgt), skip=90)  # the new state's pace
     speed = Q.walking_speed(m)
     first = hold + ramp
     reached = [

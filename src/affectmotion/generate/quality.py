@@ -123,6 +123,17 @@ def per_second_speed(motion: Motion | PointMotion, root: int | None = None) -> n
     return np.array([s[w].mean() for w in windows(len(s), size)])
 
 
+def speed_band(motions: Sequence[Motion | PointMotion], skip: int = 0) -> tuple[float, float]:
+    """The speed band of a state from ``motions`` of it (their first ``skip`` frames left out):
+    the 10-90 % band of their 1-s mean speeds pooled, at least +-15 % of their mean. Pooled
+    over several streams, since a state whose takes differ (NVLA's tired and exhausted walks)
+    has no one stream's pace."""
+    speeds = np.concatenate([per_second_speed(m.slice(skip, m.n_frames)) for m in motions])
+    lo = min(float(np.percentile(speeds, 10)), 0.85 * float(speeds.mean()))
+    hi = max(float(np.percentile(speeds, 90)), 1.15 * float(speeds.mean()))
+    return lo, hi
+
+
 @dataclass
 class Reference:
     """Statistics of training motions (all in the motions' own units)."""
