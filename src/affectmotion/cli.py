@@ -19,6 +19,7 @@ from affectmotion.errors import AffectMotionError
 COMMAND_MODULES = [
     "affectmotion.commands.data",
     "affectmotion.commands.train",
+    "affectmotion.commands.seeds",
     "affectmotion.commands.generate",
     "affectmotion.commands.render",
     "affectmotion.commands.serve",

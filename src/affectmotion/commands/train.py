@@ -81,6 +81,24 @@ def _with_tempo(coding: Any, clips: list, train_clips: list[str], scale: Any, me
     return with_tempo_table(coding, [c for c in clips if c.name in names])
 
 
+def _vet_seeds(out: Path, prep: Any, clips: list, run: Any, progress: bool) -> None:
+    """Keep the seed windows the trained model walks on from (all of each zone's candidates
+    tried again, also after ``--resume``), in the checkpoint at ``out``."""
+    from affectmotion.generate.vetting import PROBE_SECONDS, recorded_reference, vet_seeds
+    from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
+
+    seconds = float(run.data.get("vet_seconds", PROBE_SECONDS))
+    ckpt = load_checkpoint(out)
+    candidates = prep.train.seed_windows(int(run.data.get("seeds_per_zone", 16)))
+    reference = recorded_reference(clips, prep.train_clips) if seconds > 0 else None
+    vetting = vet_seeds(ckpt, reference, candidates, seconds)
+    meta = {**ckpt.meta, "seed_vetting": vetting.summary()}
+    save_checkpoint(out, dataclasses.replace(ckpt, seeds=vetting.seeds, meta=meta))
+    if progress:
+        for line in vetting.lines():
+            print(line, file=sys.stderr)
+
+
 def _explicit(args: argparse.Namespace) -> dict[tuple[str, str], Any]:
     out = {}
     for flag, where in _OVERRIDES.items():
@@ -245,6 +263,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         progress=progress,
     )
     result = trainer.run()
+    _vet_seeds(out, prep, clips, run, progress)
     last = result.history[-1] if result.history else {}
     summary = f"{out}: {result.epochs_done} epochs"
     if "recon_error" in last:

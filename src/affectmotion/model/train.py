@@ -100,7 +100,15 @@ class TrainConfig:
 
 
 MODEL_KEYS = ("n_hidden", "n_factors", "order", "learn_R", "n_features", "context_constant")
-DATA_KEYS = ("fps", "holdout", "context", "seeds_per_zone", "phases", "time_scales")
+DATA_KEYS = (
+    "fps",
+    "holdout",
+    "context",
+    "seeds_per_zone",
+    "vet_seconds",
+    "phases",
+    "time_scales",
+)
 
 
 @dataclass
