@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _generate_helpers import walk_clips
 from affectmotion.cli import main
 from affectmotion.generate.vetting import probe_states, recorded_reference, vet_seeds
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.mocap.resample import resample
 from affectmotion.model.checkpoint import SeedSet, load_checkpoint
 from affectmotion.pretrained import model_path
-from tests._generate_helpers import walk_clips
 
 CORNER = (1.5, -1.5)  # high valence, low arousal: no recorded take is near it
 
@@ -91,11 +91,11 @@ def test_train_vets_and_vet_seeds_writes_a_copy(data_root: Path, tmp_path: Path,
     for zone, n in tried.items():  # a kept window was not dropped, unless the zone kept all
         assert n + (0 if zone in record["kept_all"] else dropped.get(zone, 0)) == 4
     capsys.readouterr()
-    assert main(["vet-seeds", "--model", str(out), "--data", str(data_root), "--out", str(out)]) == 2
+    cmd = ["vet-seeds", "--model", str(out), "--data", str(data_root), "--out"]
+    assert main([*cmd, str(out)]) == 2
     assert "is the model itself" in capsys.readouterr().err
     copy = tmp_path / "vetted.npz"
-    cmd = ["vet-seeds", "--model", str(out), "--data", str(data_root), "--out", str(copy)]
-    assert main([*cmd, "--seconds", "2"]) == 0
+    assert main([*cmd, str(copy), "--seconds", "2"]) == 0
     printed = capsys.readouterr().out
     assert f"wrote {copy}" in printed and "seed windows kept" in printed
     vetted = load_checkpoint(copy)
