@@ -55,14 +55,18 @@ def test_the_window_the_model_freezes_from_is_dropped(tempo, reference, data_roo
     assert v.candidates == {"HVNA": 2} and not v.kept_all
     record = json.loads(json.dumps(v.summary()))
     assert record["dropped"] == {"HVNA": ["proud_002@0 at (+1.5, -1.5)"]}
-    assert "HVNA: 1 of 2 seed windows kept" in v.lines()[0]
+    assert v.lines() == [
+        "HVNA: 1 of 2 seed windows kept; dropped proud_002@0 (stopped at (+1.5, -1.5))"
+    ]
 
 
 def test_a_zone_none_of_whose_windows_pass_keeps_them_all(tempo, reference, data_root) -> None:
     seeds = proud_seeds(tempo, data_root, [("002", 0)])
     v = vet_seeds(tempo, reference, seeds, states=[CORNER])
     assert v.kept_all == ["HVNA"] and v.seeds["HVNA"] is seeds["HVNA"]
-    assert "none passed" in v.lines()[0]
+    assert v.lines() == [
+        "HVNA: none of the 1 seed windows kept walking at (+1.5, -1.5), so all are kept"
+    ]
     off = vet_seeds(tempo, None, seeds, seconds=0)
     assert off.skipped and off.seeds == seeds and not off.dropped
 

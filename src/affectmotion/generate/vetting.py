@@ -63,7 +63,7 @@ class Vetting:
             "seconds": self.seconds,
             "probe_states": [list(s) for s in self.states],
             "dropped": {
-                z: [f"{src} at ({v:+g}, {a:+g})" for src, (v, a) in d]
+                z: [f"{src} at {_state(state)}" for src, state in d]
                 for z, d in self.dropped.items()
             },
             "kept_all": list(self.kept_all),
@@ -76,16 +76,28 @@ class Vetting:
             return [f"seed windows not vetted: {self.skipped}"]
         out = []
         for zone, s in sorted(self.seeds.items()):
-            failed = self.dropped.get(zone, [])
-            line = f"{zone}: {len(s)} of {self.candidates.get(zone, len(s))} seed windows kept"
-            if failed:
-                line += "; stopped walking: " + ", ".join(
-                    f"{src} at ({v:+g}, {a:+g})" for src, (v, a) in failed
-                )
+            by_source: dict[str, list[str]] = {}
+            for src, state in self.dropped.get(zone, []):
+                by_source.setdefault(src, []).append(_state(state))
+            tried = self.candidates.get(zone, len(s))
             if zone in self.kept_all:
-                line += " (none passed, so all are kept)"
+                states = sorted({st for sts in by_source.values() for st in sts})
+                out.append(
+                    f"{zone}: none of the {tried} seed windows kept walking at "
+                    f"{', '.join(states)}, so all are kept"
+                )
+                continue
+            line = f"{zone}: {len(s)} of {tried} seed windows kept"
+            if by_source:
+                line += "; dropped " + ", ".join(
+                    f"{src} (stopped at {' and '.join(sts)})" for src, sts in by_source.items()
+                )
             out.append(line)
         return out
+
+
+def _state(state: tuple[float, float]) -> str:
+    return f"({state[0]:+g}, {state[1]:+g})"
 
 
 def recorded_reference(clips: Sequence[Any], names: Sequence[str]) -> quality.Reference:
