@@ -192,6 +192,11 @@ def test_config_errors_name_the_file(tmp_path: Path) -> None:
         load_config(bad)
     with pytest.raises(ConfigError, match="no such config"):
         load_config(tmp_path / "missing.toml")
+    for value in ('"ten"', "-1"):
+        bad.write_text(f"[data]\nvet_seconds = {value}\n")
+        with pytest.raises(ConfigError, match=r"bad\.toml.*vet_seconds"):
+            load_config(bad)
+    assert load_config("paper").data["vet_seconds"] == 10.0
 
 
 # -- logs, checkpoints, the divergence guard ---------------------------------------------------

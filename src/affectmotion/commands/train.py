@@ -8,7 +8,9 @@
 Settings come from a TOML config (``paper`` by default, ``small`` for smoke runs, or a file);
 flags override it. The model file is a checkpoint written every ``checkpoint_every`` epochs;
 ``--resume`` continues an interrupted run from it and ends with the same weights as an
-uninterrupted run. A JSON-lines log (one line per epoch) goes next to it.
+uninterrupted run. A JSON-lines log (one line per epoch) goes next to it. At the end the seed
+windows are vetted (:mod:`affectmotion.generate.vetting`, ``[data] vet_seconds``): only those
+the trained model walks on from are kept.
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ def _vet_seeds(out: Path, prep: Any, clips: list, run: Any, progress: bool) -> N
     from affectmotion.generate.vetting import PROBE_SECONDS, recorded_reference, vet_seeds
     from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
 
-    seconds = float(run.data.get("vet_seconds", PROBE_SECONDS))
+    seconds = float(run.data.get("vet_seconds", PROBE_SECONDS))  # checked by load_config
     ckpt = load_checkpoint(out)
     candidates = prep.train.seed_windows(int(run.data.get("seeds_per_zone", 16)))
     reference = recorded_reference(clips, prep.train_clips) if seconds > 0 else None

@@ -151,6 +151,9 @@ def load_config(path: str | Path) -> RunConfig:
     bad = sorted(set(data) - set(DATA_KEYS))
     if bad:
         raise ConfigError(f"{p}: unknown [data] key(s) {', '.join(bad)}")
+    vet = data.get("vet_seconds", 0.0)
+    if isinstance(vet, bool) or not isinstance(vet, (int, float)) or vet < 0:
+        raise ConfigError(f"{p}: [data] vet_seconds must be seconds >= 0, got {vet!r}")
     try:
         train = TrainConfig.from_dict(d.get("train", {}), where=f"{p} [train]")
     except TypeError as exc:
