@@ -115,3 +115,6 @@ def test_a_zone_held_out_is_retrained_with_the_copies(scaled_model: Path, data_r
     assert set(new.meta["train_clips"]) == {f"{n}{s}" for n in kept for s in ("", "@x0.8", "@x1.2")}
     kept_clips = [c for c in walk_clips(data_root) if c.name in kept]
     assert new.meta["tempo_scale"] == pytest.approx(add_tempo(kept_clips).to_dict())
+    # its seed windows are vetted like a trained model's, against the recorded takes it kept
+    vetting = new.meta["seed_vetting"]
+    assert vetting["seconds"] > 0 and not vetting["skipped"] and "HVHA" not in new.seeds

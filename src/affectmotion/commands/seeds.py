@@ -12,7 +12,6 @@ checkpoints written before it did, and to see which windows a model stops from.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 from affectmotion.commands.argtypes import non_negative_float
@@ -21,7 +20,7 @@ from affectmotion.errors import ConfigError
 
 def cmd_vet_seeds(args: argparse.Namespace) -> int:
     from affectmotion.corpus import load_corpus
-    from affectmotion.generate.vetting import recorded_reference, vet_seeds
+    from affectmotion.generate.vetting import with_vetted_seeds
     from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
     from affectmotion.pretrained import resolve_model
 
@@ -35,14 +34,12 @@ def cmd_vet_seeds(args: argparse.Namespace) -> int:
         raise ConfigError(f"{path}: the checkpoint does not name its training corpus and clips")
     clips = load_corpus(corpus, args.data, fps=float(ckpt.representation.fps_))
     try:
-        reference = recorded_reference(clips, ckpt.meta["train_clips"])
+        vetted, vetting = with_vetted_seeds(ckpt, clips, seconds=args.seconds)
     except ValueError as exc:
         raise ConfigError(f"{path}: corpus {corpus!r} under {args.data}: {exc}") from exc
-    vetting = vet_seeds(ckpt, reference, seconds=args.seconds)
     for line in vetting.lines():
         print(line)
-    meta = {**ckpt.meta, "seed_vetting": vetting.summary()}
-    save_checkpoint(out, dataclasses.replace(ckpt, seeds=vetting.seeds, meta=meta))
+    save_checkpoint(out, vetted)
     print(f"wrote {out}")
     return 0
 

@@ -86,16 +86,12 @@ def _with_tempo(coding: Any, clips: list, train_clips: list[str], scale: Any, me
 def _vet_seeds(out: Path, prep: Any, clips: list, run: Any, progress: bool) -> None:
     """Keep the seed windows the trained model walks on from (all of each zone's candidates
     tried again, also after ``--resume``), in the checkpoint at ``out``."""
-    from affectmotion.generate.vetting import PROBE_SECONDS, recorded_reference, vet_seeds
+    from affectmotion.generate.vetting import with_vetted_seeds
     from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
 
-    seconds = float(run.data.get("vet_seconds", PROBE_SECONDS))  # checked by load_config
-    ckpt = load_checkpoint(out)
     candidates = prep.train.seed_windows(int(run.data.get("seeds_per_zone", 16)))
-    reference = recorded_reference(clips, prep.train_clips) if seconds > 0 else None
-    vetting = vet_seeds(ckpt, reference, candidates, seconds)
-    meta = {**ckpt.meta, "seed_vetting": vetting.summary()}
-    save_checkpoint(out, dataclasses.replace(ckpt, seeds=vetting.seeds, meta=meta))
+    ckpt, vetting = with_vetted_seeds(load_checkpoint(out), clips, candidates)
+    save_checkpoint(out, ckpt)
     if progress:
         for line in vetting.lines():
             print(line, file=sys.stderr)

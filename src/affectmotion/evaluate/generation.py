@@ -385,7 +385,10 @@ def train_without_zone(
     )
     trainer = Trainer(model, prep.train, tcfg, rng, template=template, progress=progress)
     result = trainer.run()
-    return dataclasses.replace(template, model=result.model)
+    from affectmotion.generate.vetting import with_vetted_seeds
+
+    # the seed windows the new model walks on from, as ``affectmotion train`` keeps them
+    return with_vetted_seeds(dataclasses.replace(template, model=result.model), keep)[0]
 
 
 def _kept_clips_and_coding(coding: Any, keep: Sequence, rates: Sequence[float]) -> tuple:

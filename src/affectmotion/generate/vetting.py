@@ -172,6 +172,26 @@ def vet_seeds(
     return Vetting(kept, float(seconds), counts, states, dropped, kept_all)
 
 
+def with_vetted_seeds(
+    checkpoint: Any,
+    clips: Sequence[Any],
+    candidates: Mapping[str, SeedSet] | None = None,
+    seconds: float | None = None,
+) -> tuple[Any, Vetting]:
+    """``checkpoint`` with the windows of ``candidates`` (default its own seeds) it walks on
+    from, tried for ``seconds`` (default its ``[data] vet_seconds``, else
+    :data:`PROBE_SECONDS`) against the recorded ``clips`` it was trained on; the record goes in
+    ``meta.seed_vetting``."""
+    if seconds is None:
+        seconds = checkpoint.config.get("data", {}).get("vet_seconds", PROBE_SECONDS)
+    seconds = float(seconds)
+    names = checkpoint.meta.get("train_clips") or [c.name for c in clips]
+    reference = recorded_reference(clips, names) if seconds > 0 else None
+    vetting = vet_seeds(checkpoint, reference, candidates, seconds)
+    meta = {**checkpoint.meta, "seed_vetting": vetting.summary()}
+    return dataclasses.replace(checkpoint, seeds=vetting.seeds, meta=meta), vetting
+
+
 def _source(s: SeedSet, k: int) -> str:
     return s.sources[k] if k < len(s.sources) else f"#{k}"
 
