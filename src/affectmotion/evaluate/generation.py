@@ -346,6 +346,7 @@ def train_without_zone(
     progress: bool = False,
 ) -> Any:
     """A new model with the checkpoint's settings, trained on the corpus minus one zone."""
+    from affectmotion.generate.vetting import with_vetted_seeds
     from affectmotion.model.backend import get_backend
     from affectmotion.model.checkpoint import Checkpoint
     from affectmotion.model.data import prepare_data
@@ -385,8 +386,6 @@ def train_without_zone(
     )
     trainer = Trainer(model, prep.train, tcfg, rng, template=template, progress=progress)
     result = trainer.run()
-    from affectmotion.generate.vetting import with_vetted_seeds
-
     # the seed windows the new model walks on from, as ``affectmotion train`` keeps them
     return with_vetted_seeds(dataclasses.replace(template, model=result.model), keep)[0]
 
