@@ -272,7 +272,11 @@ def stability(ckpt, ref: Q.Reference, frames: int, seed: int, streams: int = 1) 
     return ok_all
 
 
-def control(ckpt, seed: int, frames: int = 900, warm: int = 90, count: int = 4) -> bool:
+def control(ckpt, seed: int, frames: int = 900, warm: int = 90, count: int = 16) -> bool:
+    """Mean walking and joint speed at arousal -1.5 ... +1.5 for valence -1, 0, +1. The mean is
+    over ``count`` streams, each seeded from its own pick of the zone's windows: a zone recorded
+    by two sets that walk differently (dataset-1's tired, dataset-2's exhausted) needs enough
+    streams that both take part."""
     arousals = np.linspace(-1.5, 1.5, 7)
     print(
         f"control: mean walking speed / mean joint speed (units/s) over {frames} frames after "

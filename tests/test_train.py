@@ -197,6 +197,10 @@ def test_config_errors_name_the_file(tmp_path: Path) -> None:
         with pytest.raises(ConfigError, match=r"bad\.toml.*vet_seconds"):
             load_config(bad)
     assert load_config("paper").data["vet_seconds"] == 10.0
+    bad.write_text("[data]\nseed_balance = 3\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml.*seed_balance"):
+        load_config(bad)
+    assert load_config("paper").data["seed_balance"] == "dataset"
 
 
 # -- logs, checkpoints, the divergence guard ---------------------------------------------------

@@ -1,17 +1,21 @@
 """``affectmotion vet-seeds``: keep the seed windows a trained model walks on from.
 
     affectmotion vet-seeds --model M --data DIR --out VETTED.npz [--seconds 10]
+                           [--seed-balance LABEL]
 
 Every seed window of the checkpoint is run for a few seconds at each probe state its zone
 seeds (:mod:`affectmotion.generate.vetting`); the windows whose streams stop walking, freeze or
 leave the training range are dropped, and the result is written to ``--out`` with the weights
 unchanged. ``affectmotion train`` does the same at the end of every run; this command is for
-checkpoints written before it did, and to see which windows a model stops from.
+checkpoints written before it did, and to see which windows a model stops from. With
+``--seed-balance LABEL`` the candidate windows are first chosen again from the training clips,
+shared equally among the values of that clip label (``[data] seed_balance``, e.g. ``dataset``).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from affectmotion.commands.argtypes import non_negative_float
@@ -19,9 +23,11 @@ from affectmotion.errors import ConfigError
 
 
 def cmd_vet_seeds(args: argparse.Namespace) -> int:
+    from affectmotion.commands.train import training_data_of
     from affectmotion.corpus import load_corpus
     from affectmotion.generate.vetting import with_vetted_seeds
     from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
+    from affectmotion.model.data import seed_candidates
     from affectmotion.pretrained import resolve_model
 
     path = resolve_model(args.model)
@@ -33,8 +39,14 @@ def cmd_vet_seeds(args: argparse.Namespace) -> int:
     if not corpus or not ckpt.meta.get("train_clips"):
         raise ConfigError(f"{path}: the checkpoint does not name its training corpus and clips")
     clips = load_corpus(corpus, args.data, fps=float(ckpt.representation.fps_))
+    candidates = None
+    if args.seed_balance is not None:
+        options = {**ckpt.config.get("data", {}), "seed_balance": args.seed_balance}
+        ckpt = dataclasses.replace(ckpt, config={**ckpt.config, "data": options})
+        training, prep = training_data_of(ckpt, corpus, args.data, options, str(path))
+        candidates = seed_candidates(prep.train, training, options)
     try:
-        vetted, vetting = with_vetted_seeds(ckpt, clips, seconds=args.seconds)
+        vetted, vetting = with_vetted_seeds(ckpt, clips, candidates, seconds=args.seconds)
     except ValueError as exc:
         raise ConfigError(f"{path}: corpus {corpus!r} under {args.data}: {exc}") from exc
     for line in vetting.lines():
@@ -62,5 +74,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=non_negative_float,
         default=10.0,
         help="how long each window is run at each probe state (default 10)",
+    )
+    p.add_argument(
+        "--seed-balance",
+        metavar="LABEL",
+        default=None,
+        help=(
+            "choose the candidate windows again from the training clips, shared equally among "
+            "the values of this clip label (e.g. dataset); '' for no balance"
+        ),
     )
     p.set_defaults(func=cmd_vet_seeds)

@@ -71,6 +71,27 @@ def _load_clips(corpus: str, data: str | None, options: dict, progress: bool) ->
     return with_copies(clips, rates, TEMPO in options.get("context", ()))
 
 
+def training_data_of(
+    ckpt: Any, corpus: str, data: str | None, options: dict, where: str
+) -> tuple[list, Any]:
+    """The clips (copies included) and prepared data a checkpoint was trained on, rebuilt from
+    its corpus with its representation and held-out split; refused (naming ``where``) when
+    the corpus no longer has those clips."""
+    from affectmotion.model.data import prepare_data
+
+    clips, _scale = _load_clips(corpus, data, options, False)
+    prep = prepare_data(
+        clips,
+        ckpt.context,
+        int(ckpt.model.config.order),
+        holdout=list(ckpt.meta.get("heldout_clips", [])) or ["none"],
+        representation=ckpt.representation,
+    )
+    if prep.train_clips != list(ckpt.meta.get("train_clips", [])):
+        raise ConfigError(f"{where}: corpus {corpus!r} no longer has the clips it was trained on")
+    return clips, prep
+
+
 def _with_tempo(coding: Any, clips: list, train_clips: list[str], scale: Any, meta: dict) -> Any:
     """The coding with the tempo implied by the training clips' zones, and the speed scale in
     ``meta``; the coding unchanged without a tempo dimension."""
@@ -88,8 +109,9 @@ def _vet_seeds(out: Path, prep: Any, clips: list, run: Any, progress: bool) -> N
     tried again, also after ``--resume``), in the checkpoint at ``out``."""
     from affectmotion.generate.vetting import with_vetted_seeds
     from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
+    from affectmotion.model.data import seed_candidates
 
-    candidates = prep.train.seed_windows(int(run.data.get("seeds_per_zone", 16)))
+    candidates = seed_candidates(prep.train, clips, run.data)
     ckpt, vetting = with_vetted_seeds(load_checkpoint(out), clips, candidates)
     save_checkpoint(out, ckpt)
     if progress:
@@ -140,7 +162,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from affectmotion.model.backend import get_backend
     from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
     from affectmotion.model.context import ContextCoding
-    from affectmotion.model.data import prepare_data
+    from affectmotion.model.data import prepare_data, seed_candidates
     from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
     from affectmotion.model.train import RunConfig, TrainConfig, Trainer
 
@@ -171,19 +193,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             )
         seed = int(stored.get("seed", 0))
         coding = ckpt.context
-        clips, _scale = _load_clips(corpus, args.data, run.data, False)
-        heldout_names = list(ckpt.meta.get("heldout_clips", []))
-        prep = prepare_data(
-            clips,
-            coding,
-            int(run.model["order"]),
-            holdout=heldout_names or ["none"],
-            representation=ckpt.representation,
-        )
-        if prep.train_clips != list(ckpt.meta.get("train_clips", [])):
-            raise ConfigError(
-                f"--resume: the corpus {corpus!r} no longer has the clips {out} was trained on"
-            )
+        clips, prep = training_data_of(ckpt, corpus, args.data, run.data, f"--resume {out}")
         model = ckpt.model
         state = ckpt.train_state
         history = ckpt.history
@@ -216,7 +226,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             n_features=run.model.get("n_features"),
         )
         model = FCRBM.init(mcfg, rng, backend)
-        seeds = prep.train.seed_windows(int(run.data.get("seeds_per_zone", 16)))
+        seeds = seed_candidates(prep.train, clips, run.data)
         meta = {
             "corpus": corpus,
             "train_clips": prep.train_clips,

@@ -349,7 +349,7 @@ def train_without_zone(
     from affectmotion.generate.vetting import with_vetted_seeds
     from affectmotion.model.backend import get_backend
     from affectmotion.model.checkpoint import Checkpoint
-    from affectmotion.model.data import prepare_data
+    from affectmotion.model.data import prepare_data, seed_candidates
     from affectmotion.model.fcrbm import FCRBM
     from affectmotion.model.train import Trainer
 
@@ -367,9 +367,7 @@ def train_without_zone(
     prep = prepare_data(keep, coding, int(model_cfg.order), holdout=["none"])
     model_cfg = dataclasses.replace(model_cfg, n_visible=prep.train.n_visible)
     model = FCRBM.init(model_cfg, rng, get_backend("numpy"))
-    seeds = prep.train.seed_windows(
-        int(checkpoint.config.get("data", {}).get("seeds_per_zone", 16))
-    )
+    seeds = seed_candidates(prep.train, keep, checkpoint.config.get("data", {}))
     template = Checkpoint(
         model=model,
         representation=prep.representation,

@@ -1,5 +1,5 @@
 """From corpus clips to training sets: labelled clips, the held-out split, the fitted
-representation, standardised rows with their context.
+representation, standardised rows with their context, the seed windows.
 
 Held-out split: ``holdout`` is a list of fnmatch patterns matched against clip names and groups,
 ``["none"]``, or ``["auto"]``: about every tenth group (in name order) goes to the held-out side,
@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import fnmatch
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from affectmotion.errors import ConfigError
+from affectmotion.model.checkpoint import SeedSet
 from affectmotion.model.context import ContextCoding
 from affectmotion.model.train import TrainingSet
 
@@ -134,3 +135,15 @@ def prepare_data(
         heldout_clips=[c.name for c in held],
         unlabelled=unlabelled,
     )
+
+
+def seed_candidates(
+    train: TrainingSet, clips: Sequence[Any], data: Mapping[str, Any]
+) -> dict[str, SeedSet]:
+    """The seed windows of a training set by a run's ``[data]`` settings: ``seeds_per_zone``
+    per zone (default 16), shared equally among the values of the clip label named by
+    ``seed_balance`` (e.g. ``dataset``: each recording set seeds a zone as often; empty or
+    absent: no balance)."""
+    label = str(data.get("seed_balance", "") or "")
+    sets = {c.name: c.labels.get(label) for c in clips} if label else None
+    return train.seed_windows(int(data.get("seeds_per_zone", 16)), sets)

@@ -105,6 +105,7 @@ DATA_KEYS = (
     "holdout",
     "context",
     "seeds_per_zone",
+    "seed_balance",
     "vet_seconds",
     "phases",
     "time_scales",
@@ -154,6 +155,9 @@ def load_config(path: str | Path) -> RunConfig:
     vet = data.get("vet_seconds", 0.0)
     if isinstance(vet, bool) or not isinstance(vet, (int, float)) or vet < 0:
         raise ConfigError(f"{p}: [data] vet_seconds must be seconds >= 0, got {vet!r}")
+    balance = data.get("seed_balance", "")
+    if not isinstance(balance, str):
+        raise ConfigError(f"{p}: [data] seed_balance must be a clip label name, got {balance!r}")
     try:
         train = TrainConfig.from_dict(d.get("train", {}), where=f"{p} [train]")
     except TypeError as exc:
@@ -289,27 +293,49 @@ class TrainingSet:
         pick = np.linspace(0, len(self.valid) - 1, max_frames).round().astype(np.int64)
         return self.valid[np.unique(pick)]
 
-    def seed_windows(self, per_zone: int = 16) -> dict[str, SeedSet]:
-        """Up to ``per_zone`` windows of N frames per zone, spread over that zone's clips."""
+    def seed_windows(
+        self, per_zone: int = 16, sets: Mapping[str, str | None] | None = None
+    ) -> dict[str, SeedSet]:
+        """Up to ``per_zone`` windows of N frames per zone, spread over that zone's clips.
+
+        ``sets`` names each clip's recording set (an actor, a dataset): a zone's windows are
+        then shared equally among its sets, each share spread over that set's clips, so a set
+        with 2 takes seeds a zone as often as one with 24. Clips not named share one set;
+        without ``sets`` the zone is one set."""
         out: dict[str, SeedSet] = {}
         N = self.order
         for zn in self.zone_names:
             clips = [i for i, z in enumerate(self.zones) if (z or "-") == zn]
-            cands = []  # (clip, start)
+            by_set: dict[str, list[int]] = {}
             for i in clips:
-                length = int(self.starts[i + 1] - self.starts[i])
-                if length >= N:
-                    k = max(1, math.ceil(per_zone / len(clips)))
-                    for s in np.linspace(0, length - N, k).round().astype(int):
-                        cands.append((i, int(s)))
-            if not cands:
+                key = (sets or {}).get(self.names[i])
+                by_set.setdefault("" if key is None else str(key), []).append(i)
+            groups = [by_set[k] for k in sorted(by_set)]
+            chosen = []
+            for g, members in enumerate(groups):  # the remainder to the first sets
+                share = per_zone // len(groups) + (g < per_zone % len(groups))
+                chosen += self._spread_windows(members, share)
+            if not chosen:
                 continue
-            pick = np.linspace(0, len(cands) - 1, min(per_zone, len(cands))).round().astype(int)
-            chosen = [cands[j] for j in dict.fromkeys(pick.tolist())]
             windows = np.stack([self.clip_rows(i)[s : s + N] for i, s in chosen])
             ctx = np.stack([self.coding.decode(self.clip_z(i)[s + N - 1]) for i, s in chosen])
             out[zn] = SeedSet(windows, ctx, [f"{self.names[i]}@{s}" for i, s in chosen])
         return out
+
+    def _spread_windows(self, clips: list[int], n: int) -> list[tuple[int, int]]:
+        """Up to ``n`` (clip, start) windows spread evenly over ``clips`` and within each."""
+        N = self.order
+        cands = []
+        for i in clips:
+            length = int(self.starts[i + 1] - self.starts[i])
+            if length >= N and n > 0:
+                k = max(1, math.ceil(n / len(clips)))
+                for s in np.linspace(0, length - N, k).round().astype(int):
+                    cands.append((i, int(s)))
+        if not cands:
+            return []
+        pick = np.linspace(0, len(cands) - 1, min(n, len(cands))).round().astype(int)
+        return [cands[j] for j in dict.fromkeys(pick.tolist())]
 
 
 # -- training --------------------------------------------------------------------------------
