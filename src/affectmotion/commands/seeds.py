@@ -38,13 +38,14 @@ def cmd_vet_seeds(args: argparse.Namespace) -> int:
     corpus = ckpt.meta.get("corpus")
     if not corpus or not ckpt.meta.get("train_clips"):
         raise ConfigError(f"{path}: the checkpoint does not name its training corpus and clips")
-    clips = load_corpus(corpus, args.data, fps=float(ckpt.representation.fps_))
     candidates = None
-    if args.seed_balance is not None:
+    if args.seed_balance is None:
+        clips = load_corpus(corpus, args.data, fps=float(ckpt.representation.fps_))
+    else:  # the training clips again (copies included), to choose the candidates from
         options = {**ckpt.config.get("data", {}), "seed_balance": args.seed_balance}
         ckpt = dataclasses.replace(ckpt, config={**ckpt.config, "data": options})
-        training, prep = training_data_of(ckpt, corpus, args.data, options, str(path))
-        candidates = seed_candidates(prep.train, training, options)
+        clips, prep = training_data_of(ckpt, corpus, args.data, options, str(path))
+        candidates = seed_candidates(prep.train, clips, options)
     try:
         vetted, vetting = with_vetted_seeds(ckpt, clips, candidates, seconds=args.seconds)
     except ValueError as exc:
