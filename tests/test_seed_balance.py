@@ -73,3 +73,24 @@ def test_vet_seeds_rebalances_a_trained_model(data_root: Path, tmp_path: Path) -
         gone = set() if zone in record["kept_all"] else record["dropped"].get(zone, [])
         lost = Counter(dataset_of(src) for src in {e.split(" at ")[0] for e in gone})
         assert {k: kept[k] + lost[k] for k in kept | lost} == {"dataset-1": 8, "dataset-2": 8}
+
+
+def test_train_seed_balance_shares_windows_among_a_manifest_column(
+    nvla_clips, data_root: Path, tmp_path: Path
+) -> None:
+    lines = ["path,valence,arousal,actor"]
+    for c in nvla_clips:
+        lines.append(f"{c.motion.source},0,-1,{'ann' if c.name.startswith('dataset-1') else 'bo'}")
+    corpus = tmp_path / "walks.csv"
+    corpus.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "m.npz"
+    args = ["train", "--corpus", str(corpus), "--data", str(data_root), "--out", str(out)]
+    small = ["--config", "small", "--hidden", "8", "--factors", "4", "--epochs", "1"]
+    assert main([*args, *small, "--holdout", "none", "--seed-balance", "actor", "--quiet"]) == 0
+    ck = load_checkpoint(out)
+    assert ck.config["data"]["seed_balance"] == "actor"
+    record = ck.meta["seed_vetting"]
+    gone = set() if "NVLA" in record["kept_all"] else record["dropped"].get("NVLA", [])
+    tried = list(ck.seeds["NVLA"].sources) + sorted({e.split(" at ")[0] for e in gone})
+    # small.toml: 4 windows per zone, 2 from ann's 2 takes and 2 from bo's 6
+    assert Counter(map(dataset_of, tried)) == {"dataset-1": 2, "dataset-2": 2}

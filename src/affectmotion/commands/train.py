@@ -51,6 +51,7 @@ _OVERRIDES = {
     "holdout": ("data", "holdout"),
     "context": ("data", "context"),
     "time_scale": ("data", "time_scales"),
+    "seed_balance": ("data", "seed_balance"),
 }
 
 
@@ -374,6 +375,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="context labels (default: valence arousal); 'tempo' adds each clip's walking "
         "speed, which generation then takes from the affect unless it is given (beyond the "
         "paper)",
+    )
+    p.add_argument(
+        "--seed-balance",
+        metavar="LABEL",
+        default=None,
+        help="share each zone's seed windows equally among the values of this clip label "
+        "(a manifest column such as actor; the configs: dataset, the Bandai recording set; "
+        "'' for none)",
     )
     p.add_argument(
         "--time-scale",
