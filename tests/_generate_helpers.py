@@ -171,3 +171,17 @@ def cache_dir(request, tmp_path_factory) -> Path:
     if cache is not None:
         return Path(cache.mkdir("affectmotion-generate"))
     return tmp_path_factory.getbasetemp() / "affectmotion-generate"
+
+
+def train_tiny_from_manifest(rows: list[str], data_root: Path, tmp_path: Path, *flags: str) -> Path:
+    """``affectmotion train`` (small config, 8 hidden, 4 factors, 1 epoch, no held-out clips)
+    on a manifest of ``rows`` (its header first) written to ``tmp_path``; the checkpoint's path."""
+    from affectmotion.cli import main
+
+    corpus = tmp_path / "walks.csv"
+    corpus.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "m.npz"
+    args = ["train", "--corpus", str(corpus), "--data", str(data_root), "--out", str(out)]
+    small = ["--config", "small", "--hidden", "8", "--factors", "4", "--epochs", "1"]
+    assert main([*args, *small, "--holdout", "none", "--quiet", *flags]) == 0
+    return out

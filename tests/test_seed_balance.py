@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _generate_helpers import train_tiny_from_manifest
 from affectmotion.cli import main
 from affectmotion.corpus.clip import Clip
 from affectmotion.mocap.bvh import read_bvh
@@ -81,13 +82,9 @@ def test_train_seed_balance_shares_windows_among_a_manifest_column(
     lines = ["path,valence,arousal,actor"]
     for c in nvla_clips:
         lines.append(f"{c.motion.source},0,-1,{'ann' if c.name.startswith('dataset-1') else 'bo'}")
-    corpus = tmp_path / "walks.csv"
-    corpus.write_text("\n".join(lines) + "\n")
-    out = tmp_path / "m.npz"
-    args = ["train", "--corpus", str(corpus), "--data", str(data_root), "--out", str(out)]
-    small = ["--config", "small", "--hidden", "8", "--factors", "4", "--epochs", "1"]
-    assert main([*args, *small, "--holdout", "none", "--seed-balance", "actor", "--quiet"]) == 0
-    ck = load_checkpoint(out)
+    ck = load_checkpoint(
+        train_tiny_from_manifest(lines, data_root, tmp_path, "--seed-balance", "actor")
+    )
     assert ck.config["data"]["seed_balance"] == "actor"
     record = ck.meta["seed_vetting"]
     gone = set() if "NVLA" in record["kept_all"] else record["dropped"].get("NVLA", [])

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _generate_helpers import walk_clips
+from _generate_helpers import train_tiny_from_manifest, walk_clips
 from affectmotion.cli import main
 from affectmotion.generate.vetting import probe_states, recorded_reference, vet_seeds
 from affectmotion.mocap.bvh import read_bvh
@@ -81,12 +81,7 @@ def test_train_vets_and_vet_seeds_writes_a_copy(data_root: Path, tmp_path: Path,
     lines = ["path,valence,arousal"]
     for c in walk_clips(data_root)[:6]:  # happy, proud, active: three zones
         lines.append(f"{c.motion.source},{c.labels['valence']},{c.labels['arousal']}")
-    corpus = tmp_path / "walks.csv"
-    corpus.write_text("\n".join(lines) + "\n")
-    out = tmp_path / "m.npz"
-    args = ["train", "--corpus", str(corpus), "--data", str(data_root), "--out", str(out)]
-    small = ["--config", "small", "--hidden", "8", "--factors", "4", "--epochs", "1"]
-    assert main([*args, *small, "--holdout", "none", "--quiet"]) == 0
+    out = train_tiny_from_manifest(lines, data_root, tmp_path)
     ck = load_checkpoint(out)
     record = ck.meta["seed_vetting"]
     assert record["seconds"] == 10.0 and len(record["probe_states"]) == 17
