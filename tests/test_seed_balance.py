@@ -37,6 +37,13 @@ def dataset_of(source: str) -> str:
     return source.split("_")[0]
 
 
+def tried_sources(ck, zone: str) -> list[str]:
+    """The zone's candidate windows before vetting: those kept and those it dropped."""
+    record = ck.meta["seed_vetting"]
+    gone = set() if zone in record["kept_all"] else record["dropped"].get(zone, [])
+    return list(ck.seeds[zone].sources) + sorted({e.split(" at ")[0] for e in gone})
+
+
 def test_each_recording_set_seeds_a_zone_equally(nvla_clips) -> None:
     prep = prepare_data(nvla_clips, ContextCoding(("valence", "arousal")), 6, holdout=["none"])
     plain = seed_candidates(prep.train, nvla_clips, {"seeds_per_zone": 8})["NVLA"]
@@ -68,12 +75,9 @@ def test_vet_seeds_rebalances_a_trained_model(data_root: Path, tmp_path: Path) -
     # dataset-1 alone recorded the valenced zones: their windows are the same choice as before
     # (up to what the 1-s vetting drops)
     assert set(balanced.seeds["LVLA"].sources) <= set(shipped.seeds["LVLA"].sources)
-    record = balanced.meta["seed_vetting"]
     for zone in ("NVHA", "NVLA", "NVNA"):
-        kept = Counter(map(dataset_of, balanced.seeds[zone].sources))
-        gone = set() if zone in record["kept_all"] else record["dropped"].get(zone, [])
-        lost = Counter(dataset_of(src) for src in {e.split(" at ")[0] for e in gone})
-        assert {k: kept[k] + lost[k] for k in kept | lost} == {"dataset-1": 8, "dataset-2": 8}
+        tried = Counter(map(dataset_of, tried_sources(balanced, zone)))
+        assert tried == {"dataset-1": 8, "dataset-2": 8}, zone
 
 
 def test_train_seed_balance_shares_windows_among_a_manifest_column(
@@ -86,8 +90,5 @@ def test_train_seed_balance_shares_windows_among_a_manifest_column(
         train_tiny_from_manifest(lines, data_root, tmp_path, "--seed-balance", "actor")
     )
     assert ck.config["data"]["seed_balance"] == "actor"
-    record = ck.meta["seed_vetting"]
-    gone = set() if "NVLA" in record["kept_all"] else record["dropped"].get("NVLA", [])
-    tried = list(ck.seeds["NVLA"].sources) + sorted({e.split(" at ")[0] for e in gone})
     # small.toml: 4 windows per zone, 2 from ann's 2 takes and 2 from bo's 6
-    assert Counter(map(dataset_of, tried)) == {"dataset-1": 2, "dataset-2": 2}
+    assert Counter(map(dataset_of, tried_sources(ck, "NVLA"))) == {"dataset-1": 2, "dataset-2": 2}

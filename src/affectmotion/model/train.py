@@ -325,10 +325,12 @@ class TrainingSet:
     def _spread_windows(self, clips: list[int], n: int) -> list[tuple[int, int]]:
         """Up to ``n`` (clip, start) windows spread evenly over ``clips`` and within each."""
         N = self.order
+        if n <= 0:
+            return []
         cands = []
         for i in clips:
             length = int(self.starts[i + 1] - self.starts[i])
-            if length >= N and n > 0:
+            if length >= N:
                 k = max(1, math.ceil(n / len(clips)))
                 for s in np.linspace(0, length - N, k).round().astype(int):
                     cands.append((i, int(s)))
