@@ -158,7 +158,7 @@ def bench_speed(args: argparse.Namespace) -> None:
 
 
 def _paper_size_checkpoint(data, folder: Path) -> Path:
-    from affectmotion.cli import main
+    from affectmotion.cli.main import main
     from affectmotion.model import FCRBM, load_checkpoint, save_checkpoint
 
     small = folder / "one-epoch.npz"

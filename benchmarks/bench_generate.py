@@ -51,9 +51,8 @@ if ARGS is not None and ARGS.threads:
 
 import numpy as np  # noqa: E402
 
-from affectmotion.corpus.clip import ZONES, zone_centre  # noqa: E402
+from affectmotion.affect import PAPER_TRANSITIONS, ZONES, zone_centre  # noqa: E402
 from affectmotion.corpus.tempo import TEMPO, TempoScale  # noqa: E402
-from affectmotion.demo import PAPER_TRANSITIONS  # noqa: E402
 from affectmotion.generate import quality as Q  # noqa: E402
 from affectmotion.generate.export import generation_motions  # noqa: E402
 from affectmotion.generate.sampler import (  # noqa: E402

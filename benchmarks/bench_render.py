@@ -11,10 +11,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from affectmotion.apps.render import load_render_clip, render_clips, render_strip
+from affectmotion.apps.render.draw import FrameRenderer
+from affectmotion.apps.render.grid import parse_size
 from affectmotion.paths import find_data_root
-from affectmotion.render import load_render_clip, render_clips, render_strip
-from affectmotion.render.draw import FrameRenderer
-from affectmotion.render.grid import parse_size
 
 
 def main() -> None:

@@ -34,13 +34,13 @@ from pathlib import Path
 
 import numpy as np
 
+from affectmotion.affect import ContextCoding
 from affectmotion.corpus import load_corpus
 from affectmotion.model.backend import get_backend, torch_available
 from affectmotion.model.baselines import CRBM, CRBMConfig, LinearAR, RepeatLast
-from affectmotion.model.context import ContextCoding
-from affectmotion.model.data import prepare_data
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.model.train import (
+from affectmotion.training.dataset import prepare_data
+from affectmotion.training.trainer import (
     TrainConfig,
     Trainer,
     TrainingSet,

@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from affectmotion.affect import ContextCoding
 from affectmotion.corpus.annotation import read_annotation
 from affectmotion.corpus.clip import Clip
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
-from affectmotion.model.context import ContextCoding
-from affectmotion.model.data import prepare_data
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+from affectmotion.training.dataset import prepare_data
 
 REPO = Path(__file__).resolve().parents[1]
 #: the dataset-1 walks with an affect label, one zone each (HVLA is not recorded);
@@ -176,7 +176,7 @@ def cache_dir(request, tmp_path_factory) -> Path:
 def train_tiny_from_manifest(rows: list[str], data_root: Path, tmp_path: Path, *flags: str) -> Path:
     """``affectmotion train`` (small config, 8 hidden, 4 factors, 1 epoch, no held-out clips)
     on a manifest of ``rows`` (its header first) written to ``tmp_path``; the checkpoint's path."""
-    from affectmotion.cli import main
+    from affectmotion.cli.main import main
 
     corpus = tmp_path / "walks.csv"
     corpus.write_text("\n".join(rows) + "\n")

@@ -11,12 +11,13 @@ import pytest
 from affectmotion.errors import ConfigError
 from affectmotion.model.backend import NumpyBackend, get_backend
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.model.train import TrainConfig, Trainer, TrainingSet
+from affectmotion.training.trainer import TrainConfig, Trainer, TrainingSet
 
 
 def test_importing_the_model_package_does_not_import_torch() -> None:
     code = (
-        "import sys, affectmotion.model, affectmotion.model.train, affectmotion.model.checkpoint;"
+        "import sys, affectmotion.model, affectmotion.training.trainer;"
+        "import affectmotion.model.checkpoint;"
         "import affectmotion.model.baselines;"
         "sys.exit(1 if 'torch' in sys.modules else 0)"
     )

@@ -12,7 +12,7 @@ import pytest
 from affectmotion.model.backend import NumpyBackend
 from affectmotion.model.baselines import CRBM, CRBMConfig, LinearAR, RepeatLast
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.model.train import (
+from affectmotion.training.trainer import (
     TrainConfig,
     Trainer,
     TrainingSet,

@@ -428,7 +428,7 @@ def test_cli_check_huge_claim_does_not_hang(good_text, tmp_path):
 @pytest.mark.parametrize("case", ["row_too_short", "duplicate_joint", "empty", "non_numeric"])
 def test_cli_main_bad_bvh_prints_one_line(bad_cases, tmp_path, capsys, case):
     """The same through the CLI entry point in this process (cheaper than a process each)."""
-    from affectmotion.cli import main
+    from affectmotion.cli.main import main
 
     data, line, _pattern = bad_cases[case]
     path = tmp_path / f"{case}.bvh"
@@ -439,7 +439,7 @@ def test_cli_main_bad_bvh_prints_one_line(bad_cases, tmp_path, capsys, case):
 
 
 def test_cli_missing_file(tmp_path: Path, capsys):
-    from affectmotion.cli import main
+    from affectmotion.cli.main import main
 
     assert main(["data", "check", str(tmp_path / "missing.bvh")]) == 2
     err = capsys.readouterr().err.splitlines()

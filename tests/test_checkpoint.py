@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from affectmotion.affect import ContextCoding
 from affectmotion.errors import CheckpointError, ConfigError
 from affectmotion.model.baselines import CRBM, CRBMConfig
 from affectmotion.model.checkpoint import (
@@ -21,9 +22,8 @@ from affectmotion.model.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from affectmotion.model.context import ContextCoding
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.model.train import TrainingSet
+from affectmotion.training.trainer import TrainingSet
 
 
 @pytest.fixture(scope="module")
@@ -211,8 +211,8 @@ def test_seed_set_checks_shapes() -> None:
     ],
 )
 def test_shipped_models_are_complete_checkpoints(name: str, epochs: int, context: tuple) -> None:
-    from affectmotion.model.train import TrainConfig
     from affectmotion.pretrained import model_path
+    from affectmotion.training.trainer import TrainConfig
 
     ck = load_checkpoint(model_path(name))
     corpus = name.removesuffix("-2000").removesuffix("-tempo")

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from affectmotion.cli import main
+from affectmotion.cli.main import main
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.mocap.positions import read_position_csv
 from affectmotion.mocap.resample import resample

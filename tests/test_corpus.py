@@ -9,15 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from affectmotion.corpus import (
-    ZONES,
-    Clip,
-    load_corpus,
-    load_manifest,
-    phase_shifted,
-    read_annotation,
-    zone_of,
-)
+from affectmotion.affect import ZONES, zone_of
+from affectmotion.corpus import Clip, load_corpus, load_manifest, phase_shifted, read_annotation
 from affectmotion.errors import ConfigError, DataNotFoundError
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion

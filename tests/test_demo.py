@@ -13,8 +13,8 @@ import imageio.v3 as iio
 import numpy as np
 from PIL import Image
 
-from affectmotion.cli import main
-from affectmotion.corpus import ZONES
+from affectmotion.affect import ZONES
+from affectmotion.cli.main import main
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.pretrained import default_model_path
 

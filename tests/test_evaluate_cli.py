@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from affectmotion.cli import main
+from affectmotion.cli.main import main
 
 
 @pytest.fixture(scope="module")

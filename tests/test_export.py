@@ -187,11 +187,11 @@ def test_npy_export_is_the_raw_rows(ckpt, generated, tmp_path) -> None:
 
 
 def test_position_models_write_csv_and_refuse_bvh(data_root: Path, tmp_path) -> None:
+    from affectmotion.affect import ContextCoding
     from affectmotion.corpus import load_corpus
     from affectmotion.model.checkpoint import Checkpoint
-    from affectmotion.model.context import ContextCoding
-    from affectmotion.model.data import prepare_data
     from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+    from affectmotion.training.dataset import prepare_data
 
     clips = load_corpus("moda-positions", data_root)[:3]
     prep = prepare_data(clips, ContextCoding(), 6, holdout=["none"])

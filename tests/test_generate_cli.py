@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from _generate_helpers import cache_dir, trained_checkpoint_path, walk_paths
-from affectmotion.cli import main
+from affectmotion.cli.main import main
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.model.checkpoint import load_checkpoint
 from test_export import parse_with_three

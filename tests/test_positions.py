@@ -255,7 +255,7 @@ def test_cli_check_bad_csv_and_skel_print_one_line(good_rows, skel_path, tmp_pat
     assert proc.returncode != 0
     assert len(proc.stderr.splitlines()) == 1, proc.stderr
     assert f"{bad_csv}:7:" in proc.stderr
-    from affectmotion.cli import main
+    from affectmotion.cli.main import main
 
     assert main(["data", "check", str(bad_skel)]) == 2
     err = capsys.readouterr().err.splitlines()

@@ -13,10 +13,7 @@ import pytest
 from PIL import Image
 from scipy import ndimage
 
-from affectmotion.cli import main
-from affectmotion.errors import AffectMotionError, ConfigError, MocapFormatError
-from affectmotion.mocap.bvh import read_bvh
-from affectmotion.render import (
+from affectmotion.apps.render import (
     FrameRenderer,
     RenderClip,
     Style,
@@ -26,8 +23,11 @@ from affectmotion.render import (
     render_strip,
     strip_image,
 )
-from affectmotion.render.strip import label_texts
-from affectmotion.render.video import frame_indices
+from affectmotion.apps.render.strip import label_texts
+from affectmotion.apps.render.video import frame_indices
+from affectmotion.cli.main import main
+from affectmotion.errors import AffectMotionError, ConfigError, MocapFormatError
+from affectmotion.mocap.bvh import read_bvh
 
 WALK = "bandai/dataset-1/data/dataset-1_walk_normal_001.bvh"
 WALK_HAPPY = "bandai/dataset-1/data/dataset-1_walk_happy_001.bvh"
@@ -91,7 +91,7 @@ def test_units_and_up_axis_are_guessed_from_the_figure(data_root: Path, walk, wa
     )
     assert RenderClip.from_motion(in_metres).units_per_metre == 1.0
     z_up = np.stack([pos[..., 0], -pos[..., 2], pos[..., 1]], axis=-1) / 100.0
-    from affectmotion.render.clip import guess_units_per_metre, guess_up_axis
+    from affectmotion.apps.render.clip import guess_units_per_metre, guess_up_axis
 
     assert guess_up_axis(z_up) == "z"
     assert guess_units_per_metre(z_up, "z") == 1.0

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from affectmotion.cli import main
+from affectmotion.cli.main import main
 from affectmotion.mocap.bvh import read_bvh
 
 

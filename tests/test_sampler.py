@@ -14,7 +14,7 @@ from _generate_helpers import (
     walk_clips,
     walk_paths,
 )
-from affectmotion.corpus.clip import ZONES, zone_centre
+from affectmotion.affect import ZONES, zone_centre
 from affectmotion.errors import ConfigError
 from affectmotion.generate import quality as Q
 from affectmotion.generate.export import generation_motions

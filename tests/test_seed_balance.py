@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 from _generate_helpers import train_tiny_from_manifest
-from affectmotion.cli import main
+from affectmotion.affect import ContextCoding
+from affectmotion.cli.main import main
 from affectmotion.corpus.clip import Clip
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.mocap.resample import resample
 from affectmotion.model.checkpoint import load_checkpoint
-from affectmotion.model.context import ContextCoding
-from affectmotion.model.data import prepare_data, seed_candidates
 from affectmotion.pretrained import model_path
+from affectmotion.training.dataset import prepare_data, seed_candidates
 
 
 @pytest.fixture(scope="module")

@@ -10,9 +10,9 @@ from urllib.parse import parse_qs, urlparse
 import pytest
 from playwright.sync_api import sync_playwright
 
-from affectmotion.cli import main
-from affectmotion.study.manifest import load_manifest
-from affectmotion.study.storage import hash_token
+from affectmotion.apps.study.manifest import load_manifest
+from affectmotion.apps.study.storage import hash_token
+from affectmotion.cli.main import main
 from test_study_helpers import ServerProcess, db_rows, ratings_of
 
 CHROMIUM = "/usr/bin/chromium"

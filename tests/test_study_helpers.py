@@ -20,8 +20,8 @@ from typing import Any
 import imageio.v2 as imageio
 import numpy as np
 
-from affectmotion.study.manifest import MEDIA_DIR, StudyClip, StudyManifest, save_manifest
-from affectmotion.study.storage import hash_token
+from affectmotion.apps.study.manifest import MEDIA_DIR, StudyClip, StudyManifest, save_manifest
+from affectmotion.apps.study.storage import hash_token
 
 ADMIN_TOKEN = "test-admin-token-0123456789"
 

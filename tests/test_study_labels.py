@@ -8,13 +8,13 @@ import csv
 import numpy as np
 import pytest
 
-from affectmotion.cli import main
+from affectmotion.apps.study.labels import affect_from_name, read_label_csv
+from affectmotion.apps.study.manifest import MEDIA_DIR, StudyClip, StudyManifest, save_manifest
+from affectmotion.apps.study.storage import StudyStore
+from affectmotion.cli.main import main
 from affectmotion.corpus import load_manifest as load_corpus_manifest
 from affectmotion.corpus import read_annotation
 from affectmotion.errors import ConfigError
-from affectmotion.study.labels import affect_from_name, read_label_csv
-from affectmotion.study.manifest import MEDIA_DIR, StudyClip, StudyManifest, save_manifest
-from affectmotion.study.storage import StudyStore
 from test_study_helpers import write_tiny_video
 
 

@@ -9,12 +9,12 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from affectmotion.cli import main
+from affectmotion.apps.render import render_file
+from affectmotion.apps.study.manifest import load_manifest
+from affectmotion.apps.study.prepare import collect_clip_paths, neutral_ids
+from affectmotion.cli.main import main
 from affectmotion.errors import ConfigError, DataNotFoundError
 from affectmotion.mocap.bvh import read_bvh, write_bvh
-from affectmotion.render import render_file
-from affectmotion.study.manifest import load_manifest
-from affectmotion.study.prepare import collect_clip_paths, neutral_ids
 
 
 def test_neutral_ids_are_distinct_random_and_reproducible() -> None:

@@ -14,10 +14,10 @@ import pytest
 from PIL import Image
 from scipy import stats
 
-from affectmotion.study.manifest import StudyClip, StudyManifest
-from affectmotion.study.report import html_report, write_analysis
-from affectmotion.study.stats import analyze, cronbach_alpha, mann_whitney, mean_ci
-from affectmotion.study.storage import RatingRecord
+from affectmotion.apps.study.manifest import StudyClip, StudyManifest
+from affectmotion.apps.study.report import html_report, write_analysis
+from affectmotion.apps.study.stats import analyze, cronbach_alpha, mann_whitney, mean_ci
+from affectmotion.apps.study.storage import RatingRecord
 
 
 def test_cronbach_alpha_matches_a_hand_computed_example() -> None:

@@ -8,8 +8,8 @@ import threading
 
 import pytest
 
+from affectmotion.apps.study.storage import RatingRejected, StudyStore, hash_token, read_ratings
 from affectmotion.errors import ConfigError
-from affectmotion.study.storage import RatingRejected, StudyStore, hash_token, read_ratings
 
 CLIPS = ["clip_0001", "clip_0002", "clip_0003"]
 

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 from _generate_helpers import walk_clips, walk_paths
-from affectmotion.cli import main
+from affectmotion.affect import AffectTable, ContextCoding
+from affectmotion.cli.main import main
 from affectmotion.corpus.annotation import read_annotation
 from affectmotion.corpus.tempo import TEMPO, TempoScale, add_tempo, clip_speed, tempo_table
 from affectmotion.errors import ConfigError
 from affectmotion.generate import Agent, constant, generate, transition
 from affectmotion.model.checkpoint import load_checkpoint
-from affectmotion.model.context import AffectTable, ContextCoding
 
 GRID = np.array([[0.0, 1.0, 3.0], [1.0, 2.0, 4.0], [2.0, 3.5, 6.0]])  # rows valence -1, 0, 1
 
@@ -192,7 +192,7 @@ def test_the_cli_generates_with_and_without_a_tempo(tempo_model: Path, tmp_path:
 def test_the_viewer_drives_a_tempo_model_from_the_pad(tempo_model: Path) -> None:
     import asyncio
 
-    from affectmotion.web.session import Hub
+    from affectmotion.apps.web.session import Hub
 
     ck = load_checkpoint(tempo_model)
     hub = Hub(ck, fps=30.0, seed=1)
@@ -213,8 +213,8 @@ def test_the_viewer_drives_a_tempo_model_from_the_pad(tempo_model: Path) -> None
 def test_a_viewer_client_sets_the_tempo_and_gives_it_back(tempo_model: Path) -> None:
     import asyncio
 
-    from affectmotion.web.server import handle_text
-    from affectmotion.web.session import Hub
+    from affectmotion.apps.web.server import handle_text
+    from affectmotion.apps.web.session import Hub
 
     ck = load_checkpoint(tempo_model)
     t = ck.context.implied[TEMPO]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from _generate_helpers import walk_clips
-from affectmotion.cli import main
+from affectmotion.cli.main import main
 from affectmotion.corpus import time_scaled
 from affectmotion.corpus.tempo import TEMPO, add_tempo, clip_speed, tempo_table
 from affectmotion.errors import ConfigError

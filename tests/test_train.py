@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from affectmotion.cli import main
+from affectmotion.cli.main import main
 from affectmotion.errors import ConfigError
 from affectmotion.model.baselines import LinearAR
 from affectmotion.model.checkpoint import load_checkpoint
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.model.train import (
+from affectmotion.training.trainer import (
     TrainConfig,
     Trainer,
     TrainingDivergedError,
@@ -279,7 +279,7 @@ KILL_SCRIPT = textwrap.dedent(
     import numpy as np
     from affectmotion.model.checkpoint import load_checkpoint
     from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-    from affectmotion.model.train import TrainConfig, Trainer, TrainingSet
+    from affectmotion.training.trainer import TrainConfig, Trainer, TrainingSet
 
     rows_path, out, every, kill_at = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
     f = np.load(rows_path)

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from _generate_helpers import train_tiny_from_manifest, walk_clips
-from affectmotion.cli import main
-from affectmotion.generate.vetting import probe_states, recorded_reference, vet_seeds
+from affectmotion.cli.main import main
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.mocap.resample import resample
 from affectmotion.model.checkpoint import SeedSet, load_checkpoint
 from affectmotion.pretrained import model_path
+from affectmotion.training.vetting import probe_states, recorded_reference, vet_seeds
 
 CORNER = (1.5, -1.5)  # high valence, low arousal: no recorded take is near it
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from affectmotion.cli import main
-from affectmotion.commands.serve import model_path
+from affectmotion.apps.web.threads import blas_threads, limit_blas_threads, loaded_openblas
+from affectmotion.cli.main import main
+from affectmotion.cli.serve import model_path
 from affectmotion.errors import AffectMotionError
-from affectmotion.web.threads import blas_threads, limit_blas_threads, loaded_openblas
 
 
 def test_missing_model_file_is_a_clear_error(tmp_path, capsys) -> None:

@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
+from affectmotion.apps.web import protocol
+from affectmotion.apps.web.figure import mover_of, upload_payload
+from affectmotion.apps.web.protocol import AFFECT_LIMIT, ProtocolError, parse_message
 from affectmotion.errors import MocapFormatError
 from affectmotion.mocap.bvh import parse_bvh, read_bvh
-from affectmotion.web import protocol
-from affectmotion.web.figure import mover_of, upload_payload
-from affectmotion.web.protocol import AFFECT_LIMIT, ProtocolError, parse_message
 
 
 def test_affect_message_parsed_and_clamped() -> None:

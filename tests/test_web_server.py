@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 from aiohttp import web
 
+from affectmotion.apps.web import protocol
+from affectmotion.apps.web.server import create_app
+from affectmotion.apps.web.session import Hub
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.model.checkpoint import load_checkpoint
-from affectmotion.web import protocol
-from affectmotion.web.server import create_app
-from affectmotion.web.session import Hub
 from test_web_model import web_model_path
 
 FPS = 30.0
@@ -355,7 +355,7 @@ def test_an_agent_that_leaves_the_models_range_is_reset(checkpoint) -> None:
 
 
 def test_a_tempo_message_to_a_model_without_tempo_is_refused(checkpoint) -> None:
-    from affectmotion.web.server import handle_text
+    from affectmotion.apps.web.server import handle_text
 
     hub = Hub(checkpoint, fps=FPS, seed=1)
     assert not hub.has_tempo

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from affectmotion.affect import zone_centre
 from affectmotion.corpus.annotation import read_annotation
-from affectmotion.corpus.clip import Clip, zone_centre
+from affectmotion.corpus.clip import Clip
 from affectmotion.corpus.manifest import load_manifest
 from affectmotion.errors import DataNotFoundError
 from affectmotion.mocap.bvh import read_bvh

@@ -1,4 +1,4 @@
-"""Labelled clips and the affect zones: the 3 x 3 grid of valence and arousal levels."""
+"""Labelled clips (a motion with its affect and other labels) and their augmented copies."""
 
 from __future__ import annotations
 
@@ -7,42 +7,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from affectmotion.affect import zone_of
 from affectmotion.errors import ConfigError
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.resample import integer_ratio, resample
 from affectmotion.mocap.skeleton import Motion
 
-LEVEL_CODES = {-1: "L", 0: "N", 1: "H"}
-# the paper's nine zones, valence-major, high first: HVHA HVNA HVLA NVHA ... LVLA
-ZONES = [f"{v}V{a}A" for v in "HNL" for a in "HNL"]
-
-
 #: the label of a copy made by :func:`time_scaled`: its playing rate
 TIME_SCALE = "time_scale"
-
-
-def level_of(value: float) -> int:
-    """Affect level of a value in [-1, 1]: -1 below -1/3, +1 above 1/3, else 0."""
-    if value > 1.0 / 3.0:
-        return 1
-    if value < -1.0 / 3.0:
-        return -1
-    return 0
-
-
-def zone_of(valence: float, arousal: float) -> str:
-    """The zone code of a valence/arousal pair, e.g. ``zone_of(1, -1) == 'HVLA'``."""
-    return f"{LEVEL_CODES[level_of(valence)]}V{LEVEL_CODES[level_of(arousal)]}A"
-
-
-def zone_centre(zone: str) -> tuple[float, float]:
-    """Valence and arousal at the centre of a zone code such as ``'LVNA'``."""
-    inverse = {c: v for v, c in LEVEL_CODES.items()}
-    if len(zone) != 4 or zone[1] != "V" or zone[3] != "A" or zone[0] not in inverse:
-        raise ValueError(f"not a zone code: {zone!r} (expected e.g. HVHA, NVLA)")
-    if zone[2] not in inverse:
-        raise ValueError(f"not a zone code: {zone!r} (expected e.g. HVHA, NVLA)")
-    return float(inverse[zone[0]]), float(inverse[zone[2]])
 
 
 @dataclass

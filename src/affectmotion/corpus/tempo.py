@@ -6,7 +6,7 @@ gaits per state and keeps whichever its seed or history started in: commanded ar
 the speed in steps, and a transition can leave the old gait running. Giving the model the
 clip's speed as one more context unit takes that choice away from the history. A caller who
 gives only valence and arousal gets the tempo of the training zones, interpolated
-(:class:`~affectmotion.model.context.AffectTable`); one who gives ``tempo`` sets the pace.
+(:class:`~affectmotion.affect.AffectTable`); one who gives ``tempo`` sets the pace.
 
 The value is a z-score over the labelled clips' mean walking speeds (0: the corpus average,
 +1: one standard deviation faster), so it is on the scale of the affect values whatever the
@@ -20,10 +20,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from affectmotion.corpus.clip import TIME_SCALE, Clip, level_of, time_scaled
+from affectmotion.affect import AffectTable, ContextCoding, level_of
+from affectmotion.corpus.clip import TIME_SCALE, Clip, time_scaled
 from affectmotion.errors import ConfigError
 from affectmotion.generate.quality import walking_speed
-from affectmotion.model.context import AffectTable, ContextCoding
 
 TEMPO = "tempo"
 

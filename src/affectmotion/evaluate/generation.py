@@ -46,7 +46,7 @@ class GeneratedClip:
 
     @property
     def zone(self) -> str | None:
-        from affectmotion.corpus import zone_of
+        from affectmotion.affect import zone_of
 
         v, a = self.labels.get("valence"), self.labels.get("arousal")
         return None if v is None or a is None else zone_of(v, a)
@@ -141,7 +141,7 @@ class RowPredictor(Predictor):
 def _checkpoint_training_set(checkpoint: Any, clips: Sequence) -> Any:
     """The TrainingSet of the checkpoint's training clips (all of ``clips`` if it names none),
     in its representation and order."""
-    from affectmotion.model.data import prepare_data
+    from affectmotion.training.dataset import prepare_data
 
     train_names = set(checkpoint.meta.get("train_clips", []))
     use = [c for c in clips if not train_names or c.name in train_names]
@@ -159,7 +159,7 @@ def _checkpoint_training_set(checkpoint: Any, clips: Sequence) -> Any:
 
 def _train_config(checkpoint: Any, epochs: int | None) -> Any:
     """The checkpoint's training settings, with ``epochs`` instead of its own if given."""
-    from affectmotion.model.train import TrainConfig
+    from affectmotion.training.trainer import TrainConfig
 
     cfg = dict(checkpoint.config.get("train", {}))
     if epochs is not None:
@@ -346,12 +346,12 @@ def train_without_zone(
     progress: bool = False,
 ) -> Any:
     """A new model with the checkpoint's settings, trained on the corpus minus one zone."""
-    from affectmotion.generate.vetting import with_vetted_seeds
     from affectmotion.model.backend import get_backend
     from affectmotion.model.checkpoint import Checkpoint
-    from affectmotion.model.data import prepare_data, seed_candidates
     from affectmotion.model.fcrbm import FCRBM
-    from affectmotion.model.train import Trainer
+    from affectmotion.training.dataset import prepare_data, seed_candidates
+    from affectmotion.training.trainer import Trainer
+    from affectmotion.training.vetting import with_vetted_seeds
 
     if zone not in ZONE_ORDER:
         raise ConfigError(f"--holdout-zone: {zone!r} is not a zone code ({', '.join(ZONE_ORDER)})")
@@ -417,7 +417,7 @@ def train_crbm_baseline(
     Trainer on the checkpoint's training clips with its representation, hidden units, order
     and training settings (``epochs`` epochs), as a checkpoint sharing the model's seeds."""
     from affectmotion.model.baselines import CRBM, CRBMConfig
-    from affectmotion.model.train import Trainer
+    from affectmotion.training.trainer import Trainer
 
     train = _checkpoint_training_set(checkpoint, clips)
     tcfg = _train_config(checkpoint, epochs)

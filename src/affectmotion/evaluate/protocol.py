@@ -646,7 +646,7 @@ def read_labels(path: str | Path) -> dict[str, tuple[float, float]]:
     meaning the zone's centre). Keys are the file names as written."""
     import csv
 
-    from affectmotion.corpus import zone_centre
+    from affectmotion.affect import zone_centre
 
     path = Path(path)
     try:

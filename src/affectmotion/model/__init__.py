@@ -1,4 +1,4 @@
-"""The FCRBM, its trainer, checkpoints, compute backends and baselines.
+"""The FCRBM, its baselines, checkpoints and compute backends (training lives in training/).
 
 Importing this package never imports PyTorch; the torch backend loads it on demand.
 """
@@ -13,16 +13,7 @@ from affectmotion.model.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from affectmotion.model.context import ContextCoding
 from affectmotion.model.fcrbm import FCRBM, CDResult, Conditioning, FCRBMConfig
-from affectmotion.model.train import (
-    RunConfig,
-    TrainConfig,
-    Trainer,
-    TrainingDivergedError,
-    TrainingSet,
-    load_config,
-)
 
 __all__ = [
     "CRBM",
@@ -33,20 +24,13 @@ __all__ = [
     "CRBMConfig",
     "Checkpoint",
     "Conditioning",
-    "ContextCoding",
     "FCRBMConfig",
     "LinearAR",
     "RepeatLast",
-    "RunConfig",
     "SeedSet",
-    "TrainConfig",
     "TrainState",
-    "Trainer",
-    "TrainingDivergedError",
-    "TrainingSet",
     "get_backend",
     "load_checkpoint",
-    "load_config",
     "save_checkpoint",
     "torch_available",
 ]

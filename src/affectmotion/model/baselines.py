@@ -24,7 +24,7 @@ from affectmotion.model.backend import Array, Backend, get_backend
 from affectmotion.model.fcrbm import WEIGHT_INIT_STD, CDResult, GibbsModel, _as_past, roll_out
 
 if TYPE_CHECKING:
-    from affectmotion.model.train import TrainingSet
+    from affectmotion.training.trainer import TrainingSet
 
 
 class RepeatLast:

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from affectmotion.affect import ContextCoding
 from affectmotion.atomic import atomic_write_bytes
 from affectmotion.errors import CheckpointError
 from affectmotion.model.backend import Backend
-from affectmotion.model.context import ContextCoding
 
 FORMAT = "affectmotion-checkpoint"
 FORMAT_VERSION = 1

@@ -1,0 +1,1 @@
+"""Applications on top of the library: renders, the live view, the perceptual study, the demo."""

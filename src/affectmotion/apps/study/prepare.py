@@ -1,0 +1,233 @@
+"""Build a study directory: render every clip to a video under a neutral id, write the manifest.
+
+Video names (``clip_XXXX.mp4``) are drawn at random, so neither the name nor the order of the
+files tells a participant (or anyone looking at the served URLs) which clips are generated.
+Videos are rendered without a title: the original file name never reaches the video.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from affectmotion.apps.study.labels import ClipLabel, affect_from_name, read_label_csv
+from affectmotion.apps.study.manifest import (
+    MANIFEST_NAME,
+    MEDIA_DIR,
+    SOURCE_KINDS,
+    StudyClip,
+    StudyManifest,
+    manifest_path,
+    save_manifest,
+)
+from affectmotion.errors import AffectMotionError, ConfigError, DataNotFoundError
+
+CLIP_SUFFIXES = (".bvh", ".csv")
+LIST_SUFFIXES = (".txt", ".lst", ".list")
+
+RenderFn = Callable[..., Path]
+
+
+def collect_clip_paths(
+    specs: Sequence[str | Path], exclude: Sequence[str | Path] = ()
+) -> list[Path]:
+    """Expand clip specifications into resolved clip files.
+
+    Each spec is a clip file (``.bvh``/``.csv``), a folder (its ``.bvh``/``.csv`` files, not
+    recursive) or a list file (``.txt``/``.lst``: one path per line, relative to the list's
+    folder, ``#`` comments). Files in ``exclude`` (e.g. the label CSV itself) are skipped.
+    """
+    skip = {Path(p).resolve() for p in exclude}
+    out: list[Path] = []
+    for spec in specs:
+        p = Path(spec)
+        if p.is_dir():
+            found = sorted(
+                q for q in p.iterdir() if q.is_file() and q.suffix.lower() in CLIP_SUFFIXES
+            )
+            if not found:
+                raise DataNotFoundError(f"{p}: folder holds no .bvh or .csv clips")
+            out += found
+        elif p.is_file() and p.suffix.lower() in LIST_SUFFIXES:
+            for lineno, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1):
+                line = line.split("#", 1)[0].strip()
+                if not line:
+                    continue
+                q = Path(line)
+                if not q.is_absolute():
+                    q = p.parent / q
+                if not q.is_file():
+                    raise DataNotFoundError(f"{p}:{lineno}: clip {line} not found")
+                out.append(q)
+        elif p.is_file():
+            if p.suffix.lower() not in CLIP_SUFFIXES:
+                raise ConfigError(f"{p}: not a .bvh/.csv clip or a .txt list of clips")
+            out.append(p)
+        else:
+            raise DataNotFoundError(f"{p}: no such clip, folder or list")
+    resolved: list[Path] = []
+    seen: set[Path] = set()
+    for q in out:
+        r = q.resolve()
+        if r in skip or r in seen:
+            continue
+        seen.add(r)
+        resolved.append(r)
+    if not resolved:
+        raise DataNotFoundError("no clips to prepare")
+    return resolved
+
+
+def neutral_ids(n: int, rng: np.random.Generator) -> list[str]:
+    """``n`` distinct random ids ``clip_XXXX`` (more digits when there are many clips)."""
+    width = 4
+    while 10**width < 5 * max(n, 1):
+        width += 1
+    numbers = rng.choice(10**width, size=n, replace=False)
+    return [f"clip_{int(k):0{width}d}" for k in numbers]
+
+
+def render_neutral(
+    path: Path,
+    out: Path,
+    *,
+    fps: float | None = None,
+    max_seconds: float | None = None,
+    progress: bool = False,
+) -> Path:
+    """Render one clip with the project renderer, untitled, optionally cut to ``max_seconds``.
+
+    The renderer titles a clip with its file name by default; a study video must not show it,
+    so the clip is loaded, its title blanked, and rendered with ``render_clips``.
+    """
+    try:
+        from affectmotion.apps.render import load_render_clip, render_clips
+    except ImportError as exc:
+        raise ConfigError(
+            f"the renderer (affectmotion.apps.render) is not available: {exc}"
+        ) from exc
+    clip = load_render_clip(path)
+    clip = dataclasses.replace(clip, title="")
+    if max_seconds is not None:
+        clip = clip.slice(0, max(1, round(max_seconds * clip.fps)))
+    return render_clips([clip], out, fps=fps, progress=progress)
+
+
+def label_for(
+    path: Path, labels: dict[Path, ClipLabel] | None, default_kind: str
+) -> tuple[float | None, float | None, str, dict[str, str]]:
+    """(valence, arousal, source kind, extra labels) for one clip: CSV row first, then name."""
+    row = (labels or {}).get(path.resolve())
+    valence = arousal = None
+    kind = default_kind
+    extra: dict[str, str] = {}
+    if row is not None:
+        valence, arousal = row.valence, row.arousal
+        kind = row.source_kind or default_kind
+        extra = dict(row.extra)
+    if valence is None or arousal is None:
+        named = affect_from_name(path)
+        if named is not None:
+            valence = named[0] if valence is None else valence
+            arousal = named[1] if arousal is None else arousal
+    return valence, arousal, kind, extra
+
+
+def prepare_study(
+    clips: Sequence[str | Path],
+    out_dir: str | Path,
+    *,
+    rng: np.random.Generator,
+    labels: dict[Path, ClipLabel] | str | Path | None = None,
+    default_kind: str = "recorded",
+    video_format: str = "mp4",
+    fps: float | None = None,
+    max_seconds: float | None = None,
+    force: bool = False,
+    render: RenderFn | None = None,
+    progress: bool = True,
+) -> StudyManifest:
+    """Render ``clips`` into ``out_dir/media`` under neutral ids; write ``out_dir/manifest.json``.
+
+    ``labels`` is a label CSV path or an already read mapping; clips it does not list take
+    their label from their file name. ``max_seconds`` cuts every clip to the same length
+    (a length difference between recorded and generated clips would be a cue). ``render``
+    replaces :func:`render_neutral` (same keyword arguments). Refuses an existing study
+    unless ``force``.
+    """
+    out_dir = Path(out_dir)
+    if default_kind not in SOURCE_KINDS:
+        raise ConfigError(f"source kind {default_kind!r} is not one of {', '.join(SOURCE_KINDS)}")
+    video_format = video_format.lower().lstrip(".")
+    if video_format not in ("mp4", "gif"):
+        raise ConfigError(f"video format {video_format!r} is not mp4 or gif")
+    if manifest_path(out_dir).exists() and not force:
+        raise ConfigError(
+            f"{out_dir}: already holds a study ({MANIFEST_NAME}); use --force to replace it"
+        )
+    if isinstance(labels, (str, Path)):
+        labels = read_label_csv(labels)
+    paths = [Path(p).resolve() for p in clips]
+    if not paths:
+        raise DataNotFoundError("no clips to prepare")
+    if max_seconds is not None and not (math.isfinite(max_seconds) and max_seconds > 0):
+        raise ConfigError(f"--max-seconds must be positive, got {max_seconds}")
+    render = render or render_neutral
+    ids = neutral_ids(len(paths), rng)
+    media = out_dir / MEDIA_DIR
+    media.mkdir(parents=True, exist_ok=True)
+    entries: list[StudyClip] = []
+    unlabelled: list[str] = []
+    bar = tqdm(
+        list(zip(ids, paths, strict=True)), desc="rendering", unit="clip", disable=not progress
+    )
+    for clip_id, path in bar:
+        valence, arousal, kind, extra = label_for(path, labels, default_kind)
+        if valence is None or arousal is None:
+            unlabelled.append(str(path))
+        video = f"{clip_id}.{video_format}"
+        try:
+            render(path, media / video, fps=fps, max_seconds=max_seconds)
+        except AffectMotionError:
+            raise
+        except Exception as exc:  # a renderer failure on one file: name the file
+            raise ConfigError(f"{path}: rendering failed: {exc}") from exc
+        if not (media / video).is_file():
+            raise ConfigError(f"{path}: the renderer wrote no {media / video}")
+        entries.append(
+            StudyClip(
+                clip_id=clip_id,
+                video=video,
+                source_kind=kind,
+                valence=valence,
+                arousal=arousal,
+                original_path=str(path),
+                labels=extra,
+            )
+        )
+    if unlabelled:
+        print(
+            f"affectmotion: warning: {len(unlabelled)} clip(s) have no valence/arousal label "
+            f"and are left out of per-level statistics: {', '.join(unlabelled[:5])}"
+            + (" ..." if len(unlabelled) > 5 else ""),
+            file=sys.stderr,
+        )
+    entries.sort(key=lambda c: c.clip_id)
+    manifest = StudyManifest(
+        clips=entries,
+        meta={
+            "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "video_format": video_format,
+            "fps": fps,
+            "max_seconds": max_seconds,
+        },
+    )
+    save_manifest(out_dir, manifest)
+    return manifest

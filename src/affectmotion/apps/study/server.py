@@ -1,0 +1,383 @@
+"""The study's web questionnaire (aiohttp): consent page, clips in a per-participant random
+order rated on a 2-D affect grid, thank-you page; ratings go to SQLite as they are given.
+
+Participants hold a random token (an HttpOnly cookie, or the ``X-Participant`` header the page
+sends when the token came in the URL as ``?p=TOKEN``), so a reload continues where they left
+off. Only files listed in the manifest (``/media/clip_XXXX.mp4``) and the page's own static
+files are served: nothing is looked up on disk from a request path. Admin endpoints (export,
+analysis) exist only when an admin token is set and need ``Authorization: Bearer TOKEN``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import hmac
+import json
+import math
+import re
+import secrets
+import signal
+import sys
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from aiohttp import web
+
+from affectmotion.apps.study.manifest import MEDIA_DIR, StudyManifest, load_manifest
+from affectmotion.apps.study.report import ratings_csv
+from affectmotion.apps.study.stats import analyze
+from affectmotion.apps.study.storage import RatingRejected, StudyStore
+from affectmotion.errors import ConfigError
+
+STATIC_DIR = Path(__file__).with_name("static")
+STATIC_FILES = {
+    "study.js": "application/javascript",
+    "study.css": "text/css",
+}
+MEDIA_TYPES = {".mp4": "video/mp4", ".gif": "image/gif"}
+COOKIE = "am_study"
+TOKEN_RE = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
+MAX_BODY = 4096
+RATING_KEYS = {"clip_id", "valence", "arousal", "plays", "response_ms"}
+STATUS_OF = {
+    "unknown_participant": 403,
+    "unknown_clip": 404,
+    "already_rated": 409,
+    "out_of_order": 409,
+    "outside_grid": 400,
+    "bad_value": 400,
+}
+_SUSPICIOUS = re.compile(r"(\.\.|%2e|%2f|%5c|\\|%00|\x00)", re.IGNORECASE)
+
+STORE = web.AppKey("store", StudyStore)
+MANIFEST = web.AppKey("manifest", StudyManifest)
+SETTINGS = web.AppKey("settings", dict)
+
+Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
+
+
+def error(status: int, code: str, message: str) -> web.Response:
+    """A JSON error response ``{"error": code, "message": message}``."""
+    return web.json_response({"error": code, "message": message}, status=status)
+
+
+@web.middleware
+async def guard(request: web.Request, handler: Handler) -> web.StreamResponse:
+    """Refuse traversal-looking paths, oversized bodies; add security headers."""
+    if _SUSPICIOUS.search(request.raw_path.split("?", 1)[0]):
+        return error(400, "bad_path", "request path contains '..', encoded separators or dots")
+    limit = request.app[SETTINGS]["max_body"]
+    if request.content_length is not None and request.content_length > limit:
+        return error(413, "too_large", f"request body larger than {limit} bytes")
+    try:
+        response = await handler(request)
+    except web.HTTPRequestEntityTooLarge:
+        return error(413, "too_large", f"request body larger than {limit} bytes")
+    except web.HTTPException as exc:
+        if exc.status >= 400:
+            return error(exc.status, "http_error", exc.reason)
+        raise
+    response.headers.setdefault("X-Content-Type-Options", "nosniff")
+    response.headers.setdefault("Referrer-Policy", "no-referrer")
+    response.headers.setdefault(
+        "Content-Security-Policy",
+        "default-src 'self'; img-src 'self' data:; media-src 'self'; frame-ancestors 'none'",
+    )
+    if request.path.startswith("/api/"):
+        response.headers.setdefault("Cache-Control", "no-store")
+    return response
+
+
+async def _run(request: web.Request, fn: Callable[..., Any], *args: Any) -> Any:
+    """Run a blocking store call in the default thread pool."""
+    loop = asyncio.get_running_loop()
+    return await loop.run_in_executor(None, functools.partial(fn, *args))
+
+
+def participant_token(request: web.Request) -> str | None:
+    token = request.headers.get("X-Participant") or request.cookies.get(COOKIE)
+    if token and TOKEN_RE.match(token):
+        return token
+    return None
+
+
+def _clip_payload(manifest: StudyManifest, clip_id: str) -> dict[str, str]:
+    clip = manifest.by_id()[clip_id]
+    media = "image" if clip.video.lower().endswith(".gif") else "video"
+    return {"id": clip.clip_id, "url": f"/media/{clip.video}", "media": media}
+
+
+def _state(manifest: StudyManifest, progress: Any) -> dict[str, Any]:
+    nxt = progress.next_clip
+    return {
+        "total": len(progress.order),
+        "done": progress.done,
+        "finished": progress.finished,
+        "clip": None if nxt is None else _clip_payload(manifest, nxt),
+    }
+
+
+async def read_json(request: web.Request) -> dict[str, Any] | web.Response:
+    """The request's JSON object, or an error response saying what is wrong with the body."""
+    if request.content_type != "application/json":
+        return error(415, "not_json", "send the body as application/json")
+    limit = request.app[SETTINGS]["max_body"]
+    try:
+        body = await request.read()
+    except web.HTTPRequestEntityTooLarge:
+        return error(413, "too_large", f"request body larger than {limit} bytes")
+    if len(body) > limit:
+        return error(413, "too_large", f"request body larger than {limit} bytes")
+
+    def no_constants(name: str) -> float:
+        raise ValueError(f"{name} is not allowed")
+
+    try:
+        data = json.loads(body.decode("utf-8"), parse_constant=no_constants)
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        return error(400, "bad_json", "request body is not valid JSON")
+    if not isinstance(data, dict):
+        return error(400, "bad_json", "request body must be a JSON object")
+    return data
+
+
+async def index(request: web.Request) -> web.StreamResponse:
+    return web.FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
+
+
+async def static_file(request: web.Request) -> web.StreamResponse:
+    name = request.match_info["name"]
+    if name not in STATIC_FILES:
+        return error(404, "not_found", "no such file")
+    return web.FileResponse(
+        STATIC_DIR / name, headers={"Content-Type": STATIC_FILES[name], "Cache-Control": "no-cache"}
+    )
+
+
+async def media_file(request: web.Request) -> web.StreamResponse:
+    name = request.match_info["name"]
+    files: dict[str, Path] = request.app[SETTINGS]["media"]
+    path = files.get(name)
+    if path is None:
+        return error(404, "not_found", "no such clip video")
+    return web.FileResponse(
+        path,
+        headers={
+            "Content-Type": MEDIA_TYPES[path.suffix.lower()],
+            "Cache-Control": "private, max-age=3600",
+        },
+    )
+
+
+async def create_session(request: web.Request) -> web.StreamResponse:
+    """Consent given: register a participant (or return the existing one) and set the cookie."""
+    data = await read_json(request)
+    if isinstance(data, web.Response):
+        return data
+    if data.get("consent") is not True or set(data) - {"consent"}:
+        return error(400, "no_consent", 'send {"consent": true} to take part')
+    store = request.app[STORE]
+    manifest = request.app[MANIFEST]
+    token = participant_token(request)
+    progress = await _run(request, store.progress, token) if token else None
+    if progress is None:
+        rng: np.random.Generator = request.app[SETTINGS]["rng"]
+        order = [manifest.clips[i].clip_id for i in rng.permutation(len(manifest.clips))]
+        token = await _run(
+            request, store.create_participant, order, request.headers.get("User-Agent")
+        )
+        progress = await _run(request, store.progress, token)
+    response = web.json_response({"token": token, **_state(manifest, progress)})
+    response.set_cookie(
+        COOKIE, token, httponly=True, samesite="Strict", max_age=60 * 86400, path="/"
+    )
+    return response
+
+
+async def get_state(request: web.Request) -> web.StreamResponse:
+    """The participant's own progress and next clip (never anyone else's ratings)."""
+    token = participant_token(request)
+    progress = await _run(request, request.app[STORE].progress, token) if token else None
+    if progress is None:
+        return error(403, "unknown_participant", "unknown participant; start from the first page")
+    return web.json_response(_state(request.app[MANIFEST], progress))
+
+
+def _opt_int(data: dict[str, Any], key: str, hi: int) -> int | str | None:
+    value = data.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= hi:
+        return f"{key} must be an integer in [0, {hi}]"
+    return value
+
+
+async def post_rating(request: web.Request) -> web.StreamResponse:
+    """Store one rating ``{"clip_id", "valence", "arousal"[, "plays", "response_ms"]}``."""
+    token = participant_token(request)
+    if token is None:
+        return error(403, "unknown_participant", "unknown participant; start from the first page")
+    data = await read_json(request)
+    if isinstance(data, web.Response):
+        return data
+    extra = set(data) - RATING_KEYS
+    if extra:
+        return error(400, "bad_field", f"unexpected field(s): {', '.join(sorted(extra))}")
+    clip_id = data.get("clip_id")
+    if not isinstance(clip_id, str):
+        return error(400, "bad_field", "clip_id must be a string")
+    values = {}
+    for key in ("valence", "arousal"):
+        v = data.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            return error(400, "bad_value", f"{key} must be a finite number")
+        if not -1.0 <= v <= 1.0:
+            return error(400, "outside_grid", f"{key} {v} is outside the grid [-1, 1]")
+        values[key] = float(v)
+    plays = _opt_int(data, "plays", 100000)
+    response_ms = _opt_int(data, "response_ms", 7 * 86400 * 1000)
+    for v in (plays, response_ms):
+        if isinstance(v, str):
+            return error(400, "bad_field", v)
+    try:
+        progress = await _run(
+            request,
+            request.app[STORE].add_rating,
+            token,
+            clip_id,
+            values["valence"],
+            values["arousal"],
+            plays,
+            response_ms,
+        )
+    except RatingRejected as exc:
+        return error(STATUS_OF.get(exc.code, 400), exc.code, exc.message)
+    return web.json_response(_state(request.app[MANIFEST], progress))
+
+
+def _admin_ok(request: web.Request) -> bool:
+    expected = request.app[SETTINGS]["admin_token"]
+    got = request.headers.get("Authorization", "")
+    if not expected or not got.startswith("Bearer "):
+        return False
+    return hmac.compare_digest(got[len("Bearer ") :].encode(), expected.encode())
+
+
+async def admin_export(request: web.Request) -> web.StreamResponse:
+    if not _admin_ok(request):
+        return error(401, "unauthorized", "admin token required")
+    ratings = await _run(request, request.app[STORE].ratings)
+    return web.Response(text=ratings_csv(request.app[MANIFEST], ratings), content_type="text/csv")
+
+
+async def admin_analysis(request: web.Request) -> web.StreamResponse:
+    if not _admin_ok(request):
+        return error(401, "unauthorized", "admin token required")
+    ratings = await _run(request, request.app[STORE].ratings)
+    return web.json_response(analyze(request.app[MANIFEST], ratings))
+
+
+def create_app(
+    study_dir: str | Path,
+    db_path: str | Path | None = None,
+    *,
+    admin_token: str | None = None,
+    rng: np.random.Generator | None = None,
+    max_body: int = MAX_BODY,
+) -> web.Application:
+    """The questionnaire app for ``study_dir``; the database defaults to ``study.sqlite`` there."""
+    study_dir = Path(study_dir)
+    manifest = load_manifest(study_dir)
+    if not manifest.clips:
+        raise ConfigError(f"{study_dir}: the study has no clips")
+    if admin_token is not None and len(admin_token) < 12:
+        raise ConfigError("the admin token must be at least 12 characters long")
+    db = Path(db_path) if db_path is not None else study_dir / "study.sqlite"
+    store = StudyStore(db, [c.clip_id for c in manifest.clips])
+    app = web.Application(middlewares=[guard], client_max_size=max_body)
+    app[STORE] = store
+    app[MANIFEST] = manifest
+    app[SETTINGS] = {
+        "admin_token": admin_token,
+        "rng": rng if rng is not None else np.random.default_rng(),
+        "max_body": max_body,
+        "media": {c.video: (study_dir / MEDIA_DIR / c.video).resolve() for c in manifest.clips},
+    }
+    app.router.add_get("/", index)
+    app.router.add_get("/static/{name}", static_file)
+    app.router.add_get("/media/{name}", media_file)
+    app.router.add_post("/api/session", create_session)
+    app.router.add_get("/api/state", get_state)
+    app.router.add_post("/api/rating", post_rating)
+    if admin_token:
+        app.router.add_get("/api/admin/ratings.csv", admin_export)
+        app.router.add_get("/api/admin/analysis.json", admin_analysis)
+
+    async def close_store(app: web.Application) -> None:
+        store.close()
+
+    app.on_cleanup.append(close_store)
+    return app
+
+
+STOP_SECONDS = 5.0
+
+
+async def _serve(app: web.Application, host: str, port: int, admin_token: str | None) -> None:
+    # on Ctrl-C, requests in flight (a rating being stored takes milliseconds) get this long to
+    # finish before the server stops; aiohttp's default would hold the terminal for 60 s
+    runner = web.AppRunner(app, access_log=None, shutdown_timeout=STOP_SECONDS)
+    await runner.setup()
+    site = web.TCPSite(runner, host, port)
+    await site.start()
+    try:
+        bound = runner.addresses[0][1] if runner.addresses else port
+        manifest = app[MANIFEST]
+        print(f"serving study ({len(manifest.clips)} clips) on http://{host}:{bound}/", flush=True)
+        print(f"database: {app[STORE].path}", flush=True)
+        if host not in ("127.0.0.1", "localhost", "::1"):
+            print(
+                f"note: listening on {host}: anyone who can reach this address can take "
+                "part; serve over HTTPS (a reverse proxy) for a public study",
+                file=sys.stderr,
+            )
+        if admin_token:
+            print(
+                f"admin endpoints: /api/admin/ratings.csv /api/admin/analysis.json "
+                f"(Authorization: Bearer {admin_token})",
+                flush=True,
+            )
+        while True:
+            await asyncio.sleep(3600)
+    finally:
+        await runner.cleanup()
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def run_server(
+    study_dir: str | Path,
+    db_path: str | Path | None = None,
+    *,
+    host: str = "127.0.0.1",
+    port: int = 8765,
+    admin_token: str | None = None,
+    seed: int | None = None,
+) -> None:
+    """Serve the questionnaire until interrupted (Ctrl-C, or SIGTERM from a service manager:
+    both stop it cleanly, the database closed); port 0 picks a free port, printed at start."""
+    if admin_token == "random":
+        admin_token = secrets.token_urlsafe(18)
+    app = create_app(study_dir, db_path, admin_token=admin_token, rng=np.random.default_rng(seed))
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        asyncio.run(_serve(app, host, port, admin_token))
+    except OSError as exc:
+        raise ConfigError(f"cannot listen on {host}:{port}: {exc}") from exc
+    except KeyboardInterrupt:
+        print("study server stopped", file=sys.stderr)

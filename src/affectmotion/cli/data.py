@@ -1,0 +1,315 @@
+"""``affectmotion data``: check motion files, list a corpus, round-trip a file through the
+representation.
+
+- ``data check PATH...`` reads BVH files, position CSVs and ``.skel`` files (folders are searched
+  for them) and prints frames, fps, joints, channels and duration; every bad file gives one line
+  on stderr and the exit status is 2.
+- ``data corpus NAME --data DIR`` lists a built-in corpus (or a manifest) with its labels and the
+  frames per affect zone.
+- ``data roundtrip IN --out OUT [--fps F]`` fits the representation on one file, transforms and
+  inverts it, writes the result and prints how far the joints moved and how many dimensions the
+  model's input keeps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from affectmotion.errors import AffectMotionError, ConfigError, MocapFormatError
+
+MAX_FPS = 10_000.0  # a resampling target above this is a typo, and would exhaust memory
+MOTION_SUFFIXES = (".bvh", ".csv", ".skel")
+
+
+# -- helpers -----------------------------------------------------------------------------------
+
+
+def _fps(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or not 0 < value <= MAX_FPS:
+        raise argparse.ArgumentTypeError(f"fps must be in (0, {MAX_FPS:g}], got {text}")
+    return value
+
+
+def _expand(paths: Sequence[str]) -> list[Path]:
+    """Files named directly, plus the motion files found (recursively) in named folders."""
+    out: list[Path] = []
+    for text in paths:
+        p = Path(text)
+        if p.is_dir():
+            found = sorted(f for f in p.rglob("*") if f.suffix.lower() in MOTION_SUFFIXES)
+            if not found:
+                raise ConfigError(f"{p}: no .bvh, .csv or .skel files in this folder")
+            out += found
+        else:
+            out.append(p)
+    return out
+
+
+def read_motion_file(
+    path: Path, skel: str | Path | None = None, csv_fps: float | None = None
+):  # -> Motion | PointMotion
+    """Read a BVH or position CSV by its suffix (anything not ``.csv`` is read as BVH)."""
+    from affectmotion.mocap.bvh import read_bvh
+    from affectmotion.mocap.positions import DEFAULT_POSITION_FPS, read_position_csv
+
+    if path.suffix.lower() == ".csv":
+        return read_position_csv(path, skel, fps=csv_fps or DEFAULT_POSITION_FPS)
+    return read_bvh(path)
+
+
+def _summarise(path: Path, args: argparse.Namespace) -> list[str]:
+    """One table row for a good file; raises the reader's error for a bad one."""
+    from affectmotion.mocap.positions import read_point_skeleton
+
+    if path.suffix.lower() == ".skel":
+        sk = read_point_skeleton(path)
+        n_roots = int((sk.parents < 0).sum())
+        return [str(path), "skel", "-", "-", str(len(sk.names)), "-", "-", f"{n_roots} root"]
+    m = read_motion_file(path, args.skel, args.csv_fps)
+    if path.suffix.lower() == ".csv":
+        kind, joints, channels = "csv", len(m.names), 3 * len(m.names)
+        fps = f"{m.fps:g}*"
+    else:
+        kind, joints, channels = "bvh", m.skeleton.n_joints, m.skeleton.n_channels
+        fps = f"{m.fps:g}"
+    return [
+        str(path),
+        kind,
+        str(m.n_frames),
+        fps,
+        str(joints),
+        str(channels),
+        f"{m.duration:.2f}",
+        "",
+    ]
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    right = {
+        i
+        for i, h in enumerate(header)
+        if h in {"frames", "fps", "joints", "channels", "duration_s", "valence", "arousal"}
+    }
+
+    def fmt(r: list[str]) -> str:
+        cells = [
+            c.rjust(w) if i in right else c.ljust(w)
+            for i, (c, w) in enumerate(zip(r, widths, strict=True))
+        ]
+        return "  ".join(cells).rstrip()
+
+    return "\n".join(fmt(r) for r in [header, *rows])
+
+
+# -- data check --------------------------------------------------------------------------------
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    files = _expand(args.paths)
+    rows: list[list[str]] = []
+    bad = 0
+    for path in tqdm(files, "checking", disable=None if len(files) > 1 else True, leave=False):
+        try:
+            rows.append(_summarise(path, args))
+        except AffectMotionError as exc:
+            bad += 1
+            msg = str(exc)
+            if not isinstance(exc, MocapFormatError) and str(path) not in msg:
+                msg = f"{path}: {msg}"
+            print(f"affectmotion: error: {msg}", file=sys.stderr)
+    if rows:
+        header = ["file", "kind", "frames", "fps", "joints", "channels", "duration_s", "note"]
+        print(_table(header, rows))
+        if any(r[1] == "csv" for r in rows):
+            print("* position CSVs do not state a frame rate; assumed (set with --csv-fps)")
+    print(f"{len(rows)} ok, {bad} bad", file=sys.stdout)
+    return 2 if bad else 0
+
+
+# -- data corpus -------------------------------------------------------------------------------
+
+
+def _label_text(value: object) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def cmd_corpus(args: argparse.Namespace) -> int:
+    from affectmotion.affect import ZONES
+    from affectmotion.corpus import load_corpus
+
+    clips = load_corpus(args.name, data_root=args.data, fps=args.fps, progress=True)
+    extra = sorted({k for c in clips for k in c.labels if k not in ("valence", "arousal")})
+    header = ["clip", "zone", "valence", "arousal", *extra, "group", "frames", "fps"]
+    rows = []
+    for c in clips:
+        rows.append(
+            [c.name, c.zone or "-", _label_text(c.valence), _label_text(c.arousal)]
+            + [_label_text(c.labels.get(k)) for k in extra]
+            + [c.group, str(c.n_frames), f"{c.motion.fps:g}"]
+        )
+    print(_table(header, rows))
+    print()
+    per_zone: dict[str, list[int]] = {}
+    for c in clips:
+        per_zone.setdefault(c.zone or "unlabelled", []).append(c.n_frames)
+    order = [z for z in ZONES if z in per_zone] + (
+        ["unlabelled"] if "unlabelled" in per_zone else []
+    )
+    zone_rows = [[z, str(len(per_zone[z])), str(sum(per_zone[z]))] for z in order]
+    total = sum(c.n_frames for c in clips)
+    zone_rows.append(["total", str(len(clips)), str(total)])
+    print(_table(["zone", "clips", "frames"], zone_rows))
+    return 0
+
+
+# -- data roundtrip ----------------------------------------------------------------------------
+
+
+def roundtrip(motion, fps: float | None = None):  # -> (rep, original, restored)
+    """Resample (optionally), fit a representation on this motion alone, transform and invert.
+
+    Returns ``(representation, motion_at_fps, restored)``; the restored motion starts where the
+    original does and uses its skeleton.
+    """
+    from affectmotion.mocap.positions import PointMotion
+    from affectmotion.mocap.resample import resample
+    from affectmotion.representation import Representation
+
+    if fps is not None:
+        motion = resample(motion, fps)
+    rep = Representation().fit([motion])
+    rows = rep.transform(motion)
+    if isinstance(motion, PointMotion):
+        restored = rep.inverse_transform(rows, start=rep.root_start(motion), name=motion.name)
+    else:
+        restored = rep.inverse_transform(
+            rows, start=rep.root_start(motion), skeleton=motion.skeleton, name=motion.name
+        )
+    return rep, motion, restored
+
+
+def _skel_for(src: Path, skel: str | None) -> Path | None:
+    """The skeleton file a position CSV was read with (so OUT can be read back anywhere)."""
+    if skel or src.suffix.lower() != ".csv":
+        return None
+    found = sorted(src.parent.glob("*.skel"))
+    return found[0] if len(found) == 1 else None
+
+
+def _positions(m) -> np.ndarray:
+    from affectmotion.mocap.positions import PointMotion
+
+    return m.positions if isinstance(m, PointMotion) else m.positions(include_end_sites=True)
+
+
+def cmd_roundtrip(args: argparse.Namespace) -> int:
+    from affectmotion.mocap.bvh import write_bvh
+    from affectmotion.mocap.positions import PointMotion, write_position_csv
+
+    src, out = Path(args.input), Path(args.out)
+    want = ".csv" if src.suffix.lower() == ".csv" else ".bvh"
+    if out.suffix.lower() != want:
+        raise ConfigError(f"--out {out}: a {src.suffix or 'BVH'} input is written as {want}")
+    if out.resolve() == src.resolve():
+        raise ConfigError(f"--out {out}: would overwrite the input")
+    motion = read_motion_file(src, args.skel, args.csv_fps)
+    if motion.n_frames < 2:
+        raise ConfigError(f"{src}: needs at least 2 frames, has {motion.n_frames}")
+    rep, original, restored = roundtrip(motion, args.fps)
+    if isinstance(restored, PointMotion):
+        write_position_csv(out, restored)
+    else:
+        write_bvh(out, restored)
+    # measure what was written, as a user reading OUT back would see it
+    written = read_motion_file(out, args.skel or _skel_for(src, args.skel), original.fps)
+    err = np.linalg.norm(_positions(written) - _positions(original), axis=-1)
+    print(f"input:      {src} ({original.n_frames} frames at {original.fps:g} fps)")
+    print(f"output:     {out}")
+    print(f"dimensions: {rep.n_dims_} kept of {len(rep.all_names_)} ({rep.kind_})")
+    print(f"position error (file units): max {err.max():.6g}, mean {err.mean():.6g}")
+    return 0
+
+
+# -- registration ------------------------------------------------------------------------------
+
+
+def _add_reader_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--skel", metavar="FILE", help="bone graph for position CSVs (default: the .skel beside)"
+    )
+    p.add_argument(
+        "--csv-fps",
+        type=_fps,
+        default=None,
+        metavar="F",
+        help="frame rate of position CSVs, which do not state one (default 120)",
+    )
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    data = subparsers.add_parser(
+        "data",
+        help="check motion files, list corpora, round-trip a file",
+        description="Inspect motion capture files and corpora.",
+    )
+    sub = data.add_subparsers(dest="data_command", metavar="SUBCOMMAND")
+    data.set_defaults(func=lambda _args: (data.print_help(), 1)[1])
+
+    check = sub.add_parser(
+        "check",
+        help="validate BVH / position CSV / .skel files and summarise them",
+        description="Read each file (folders are searched for .bvh, .csv, .skel) and print "
+        "frames, fps, joints, channels and duration. Each bad file gives one error line on "
+        "stderr naming the file and line; the exit status is then 2.",
+    )
+    check.add_argument("paths", nargs="+", metavar="PATH", help="files or folders")
+    _add_reader_options(check)
+    check.set_defaults(func=cmd_check)
+
+    corpus = sub.add_parser(
+        "corpus",
+        help="list a corpus's clips, labels and frames per zone",
+        description="List the clips of a built-in corpus (bandai-walk, bandai-all, moda-bvh, "
+        "moda-positions) or of a CSV manifest (path,valence,arousal[,extra...]), with their "
+        "labels and the total frames per valence/arousal zone.",
+    )
+    corpus.add_argument("name", metavar="NAME", help="corpus name or manifest .csv")
+    corpus.add_argument(
+        "--data",
+        metavar="DIR",
+        default=None,
+        help="data root (default: $AFFECTMOTION_DATA or ../shared/data)",
+    )
+    corpus.add_argument(
+        "--fps", type=_fps, default=30.0, help="resample clips to this rate (default 30)"
+    )
+    corpus.set_defaults(func=cmd_corpus)
+
+    rt = sub.add_parser(
+        "roundtrip",
+        help="pass a file through the representation and back",
+        description="Fit the motion representation on IN alone, transform it to model rows and "
+        "back, write OUT (same format as IN) and print the max/mean joint position error and "
+        "the number of kept dimensions.",
+    )
+    rt.add_argument("input", metavar="IN", help="a .bvh file or position .csv")
+    rt.add_argument("--out", required=True, metavar="OUT", help="output file (.bvh or .csv)")
+    rt.add_argument("--fps", type=_fps, default=None, help="resample to this rate first")
+    _add_reader_options(rt)
+    rt.set_defaults(func=cmd_roundtrip)

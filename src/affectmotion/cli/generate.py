@@ -1,0 +1,260 @@
+"""``affectmotion generate``: new walks in any affective state, transitions, keyframed schedules.
+
+    affectmotion generate --model M --valence V --arousal A --frames N --out OUT.bvh
+        [--to-valence V2] [--to-arousal A2] [--hold H] [--transition K]
+        [--schedule FILE.csv] [--seed S] [--gibbs 30] [--count C]
+        [--format bvh|csv|npy] [--seed-clip CLIP.bvh] [--context NAME=VALUE ...]
+
+Without ``--model`` the packaged pretrained model is used. ``--hold`` and ``--transition`` are
+frames, or seconds with an ``s`` suffix (``2s``). ``--count C`` writes ``OUT_000.bvh`` ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from affectmotion.cli.argtypes import non_negative_int as _non_negative_int
+from affectmotion.cli.argtypes import number as _number
+from affectmotion.cli.argtypes import positive_int as _positive_int
+from affectmotion.errors import ConfigError
+from affectmotion.generate.sampler import DEFAULT_GUARD
+
+
+def _duration(text: str) -> tuple[float, str]:
+    """``60`` (frames) or ``2s`` / ``2.5s`` (seconds)."""
+    t = text.strip().lower()
+    unit = "s" if t.endswith("s") else "frames"
+    body = t[:-1] if unit == "s" else t
+    try:
+        value = float(body)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"not a duration: {text!r} (frames, or seconds like 2s)"
+        ) from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"a duration must be >= 0, got {text}")
+    if unit == "frames" and value != int(value):
+        raise argparse.ArgumentTypeError(f"frames must be a whole number, got {text} (or use 2s)")
+    return value, unit
+
+
+def _frames(d: tuple[float, str] | None, fps: float, default: int) -> int:
+    if d is None:
+        return default
+    value, unit = d
+    return round(value * fps) if unit == "s" else int(value)
+
+
+def _extra_context(items: list[str] | None) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ConfigError(f"--context expects NAME=VALUE, got {item!r}")
+        try:
+            x = float(value)
+        except ValueError:
+            raise ConfigError(f"--context {name}: {value!r} is not a number") from None
+        if not math.isfinite(x):
+            raise ConfigError(f"--context {name}: {value!r} is not a finite number")
+        out[name.strip()] = x
+    return out
+
+
+def _model_path(args: argparse.Namespace) -> Path:
+    from affectmotion.pretrained import resolve_model
+
+    return resolve_model(args.model)
+
+
+def build_schedule(
+    args: argparse.Namespace, names: tuple[str, ...], fps: float, implied: tuple[str, ...] = ()
+) -> tuple:
+    """(Schedule over the model's context names, number of frames) from the arguments; an
+    ``implied`` dimension (tempo) the arguments do not give is left out of the schedule, for
+    generation to take from the affect."""
+    from affectmotion.generate.schedule import Schedule, read_schedule, transition
+
+    extra = _extra_context(args.context)
+    unknown = sorted(set(extra) - set(names))
+    if unknown:
+        raise ConfigError(
+            f"--context {', '.join(unknown)}: the model's context is {', '.join(names)}"
+        )
+    ramp = any(
+        x is not None for x in (args.to_valence, args.to_arousal, args.hold, args.transition)
+    )
+    if args.schedule:
+        if args.valence is not None or args.arousal is not None or ramp:
+            raise ConfigError(
+                "--schedule replaces --valence/--arousal and --to-valence/--to-arousal/--hold/"
+                "--transition: give one or the other"
+            )
+        sched = read_schedule(args.schedule)
+        n = args.frames if args.frames is not None else sched.length
+        keep = [nm for nm in names if nm not in implied or nm in extra or nm in sched.names]
+        return sched.select(keep, extra), n
+    if args.valence is None or args.arousal is None:
+        raise ConfigError("give --valence and --arousal (or --schedule FILE.csv)")
+    if args.frames is None:
+        raise ConfigError("give --frames N (how many frames to generate)")
+    n = int(args.frames)
+    base = {"valence": args.valence, "arousal": args.arousal, **extra}
+    names = tuple(nm for nm in names if nm in base or nm not in implied)
+    missing = [nm for nm in names if nm not in base]
+    if missing:
+        raise ConfigError(
+            f"the model's context also has {', '.join(missing)}: give --context NAME=VALUE"
+        )
+    start = [float(base[nm]) for nm in names]
+    if not ramp:
+        return Schedule(np.array([0]), np.array([start]), names), n
+    end_values = dict(base)
+    if args.to_valence is not None:
+        end_values["valence"] = args.to_valence
+    if args.to_arousal is not None:
+        end_values["arousal"] = args.to_arousal
+    end = [float(end_values[nm]) for nm in names]
+    hold = _frames(args.hold, fps, n // 3)
+    frames = _frames(args.transition, fps, n // 3)
+    return transition(start, end, hold, frames, names), n
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from affectmotion.generate.export import export_generation, format_of
+    from affectmotion.generate.sampler import Sampler, generate
+    from affectmotion.model.checkpoint import load_checkpoint
+
+    path = _model_path(args)
+    ckpt = load_checkpoint(path)
+    rep = ckpt.representation
+    fps = float(rep.fps_) if rep is not None else 30.0
+    fmt = format_of(args.out, args.format)
+    if rep is not None and rep.kind_ == "positions" and fmt == "bvh":
+        if args.format == "bvh":
+            raise ConfigError(
+                f"{path} generates joint positions, not rotations: use --format csv or npy"
+            )
+        fmt = "csv"
+    if rep is None and fmt != "npy":
+        raise ConfigError(f"{path} has no representation: only --format npy is possible")
+    names = tuple(ckpt.context.names)
+    schedule, n_frames = build_schedule(args, names, fps, tuple(ckpt.context.implied))
+    seed_motion = None
+    if args.seed_clip:
+        seed_motion = _read_clip(args.seed_clip)
+    seed = args.seed
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % (2**32))
+    guard = None if args.no_guard else DEFAULT_GUARD
+    sampler = Sampler.for_checkpoint(ckpt, n_gibbs=args.gibbs, guard=guard)
+    gen = generate(
+        ckpt,
+        schedule,
+        n_frames,
+        count=args.count,
+        rng=seed,
+        seed_motion=seed_motion,
+        sampler=sampler,
+        progress=not args.quiet,
+    )
+    if not np.all(np.isfinite(gen.rows)):
+        bad = [i for i in range(gen.n_streams) if not np.all(np.isfinite(gen.rows[i]))]
+        raise ConfigError(
+            f"{path}: the model diverged (NaN or infinity) in clip(s) {bad}; this model is not "
+            "stable for this state: try another state, fewer frames, or a better trained model"
+        )
+    paths = export_generation(ckpt, gen, args.out, fmt)
+    if not args.quiet:
+        zones = sorted({z for z in gen.zones if z})
+        seeded = f"seeded from zone {', '.join(zones)}" if zones else "seeded from the clip"
+        print(
+            f"wrote {len(paths)} file(s): {paths[0]}"
+            + (f" ... {paths[-1]}" if len(paths) > 1 else "")
+            + f" ({n_frames} frames at {fps:g} fps, {args.gibbs} Gibbs steps, seed {seed}, "
+            f"{seeded})",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def _read_clip(path: str) -> object:
+    p = Path(path)
+    if p.suffix.lower() == ".csv":
+        from affectmotion.mocap.positions import read_position_csv
+
+        return read_position_csv(p)
+    from affectmotion.mocap.bvh import read_bvh
+
+    return read_bvh(p)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "generate",
+        help="generate walks in given affective states",
+        description="Generate new motion with a trained model in any affective state "
+        "(valence and arousal in [-1, 1]; values beyond exaggerate), a transition from one "
+        "state to another, or a keyframed schedule. Writes BVH (the training skeleton), "
+        "position CSV or the raw model rows (NPY).",
+    )
+    p.add_argument(
+        "--model",
+        metavar="M",
+        help="checkpoint, or a shipped model's name: bandai-walk (default), moda-positions",
+    )
+    p.add_argument("--valence", type=_number, help="valence of the (first) state")
+    p.add_argument("--arousal", type=_number, help="arousal of the (first) state")
+    p.add_argument("--to-valence", dest="to_valence", type=_number, help="valence to ramp to")
+    p.add_argument("--to-arousal", dest="to_arousal", type=_number, help="arousal to ramp to")
+    p.add_argument(
+        "--hold",
+        type=_duration,
+        help="frames (or seconds, e.g. 2s) in the first state before the ramp "
+        "(default: a third of --frames)",
+    )
+    p.add_argument(
+        "--transition",
+        type=_duration,
+        help="length of the ramp in frames (or seconds, e.g. 1s; 0 cuts; default: a third)",
+    )
+    p.add_argument(
+        "--schedule",
+        metavar="FILE.csv",
+        help="keyframes: CSV with header frame,valence,arousal[,extra...]",
+    )
+    p.add_argument(
+        "--context",
+        nargs="+",
+        metavar="NAME=VALUE",
+        help="constant values of extra context dimensions the model has",
+    )
+    p.add_argument(
+        "--frames",
+        type=_positive_int,
+        help="frames to generate per clip (default with --schedule: up to its last keyframe)",
+    )
+    p.add_argument("--out", required=True, metavar="OUT", help="output file (OUT.bvh)")
+    p.add_argument("--count", type=_positive_int, default=1, help="clips: OUT_000, OUT_001...")
+    p.add_argument("--format", choices=["bvh", "csv", "npy"], help="default: from OUT's suffix")
+    p.add_argument("--seed", type=_non_negative_int, help="random seed (printed when omitted)")
+    p.add_argument("--gibbs", type=_non_negative_int, default=30, help="Gibbs steps per frame (30)")
+    p.add_argument(
+        "--seed-clip",
+        dest="seed_clip",
+        metavar="CLIP",
+        help="start from the end of this clip (BVH, or position CSV) instead of a seed window",
+    )
+    p.add_argument(
+        "--no-guard",
+        action="store_true",
+        help="the paper's procedure exactly: do not clip frames to the training rows' range "
+        f"(default: clip to it widened by {round(DEFAULT_GUARD * 100)}%% of it on each side)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=cmd_generate)
