@@ -25,10 +25,11 @@ import dataclasses
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+
+from _common import add_clock_option, clock_of
 
 
 def _args() -> argparse.Namespace:
@@ -39,7 +40,10 @@ def _args() -> argparse.Namespace:
     p.add_argument("--sweep", action="store_true", help="try other recogniser penalties")
     p.add_argument("--model", help="checkpoint for 'protocol' (default: paper-size random)")
     p.add_argument("--out", default=None, help="report folder for 'protocol'")
-    return p.parse_args()
+    add_clock_option(p)
+    args = p.parse_args()
+    args.clock = clock_of(args)  # the clock of 'speed' and 'protocol'
+    return args
 
 
 def _corpus(data):
@@ -49,8 +53,11 @@ def _corpus(data):
 
 
 def bench_recogniser(args: argparse.Namespace) -> None:
-    from affectmotion.evaluate.protocol import affect_scores, featurise, held_out_summary
-    from affectmotion.evaluate.recogniser import cross_validate, level_of, zone_code
+    from affectmotion.affect import levels_of as level_of
+    from affectmotion.affect import zone_code
+    from affectmotion.evaluate.recogniser import cross_validate
+    from affectmotion.evaluate.scoring import affect_scores, held_out_summary
+    from affectmotion.evaluate.table import featurise
 
     table = featurise(_corpus(args.data))
     lab = table.labelled()
@@ -97,8 +104,8 @@ def bench_recogniser(args: argparse.Namespace) -> None:
 
 def bench_metrics(args: argparse.Namespace) -> None:
     from affectmotion.evaluate import metrics as M
-    from affectmotion.evaluate.features import to_body
-    from affectmotion.evaluate.protocol import featurise, window_coordinates
+    from affectmotion.evaluate.body import to_body
+    from affectmotion.evaluate.table import featurise, window_coordinates
     from affectmotion.mocap.bvh import read_bvh
     from affectmotion.paths import find_data_root
 
@@ -142,15 +149,14 @@ def bench_metrics(args: argparse.Namespace) -> None:
 
 
 def bench_speed(args: argparse.Namespace) -> None:
-    from affectmotion.evaluate.features import to_body, window_features
+    from affectmotion.evaluate.body import to_body
+    from affectmotion.evaluate.features import window_features
 
     clips = _corpus(args.data)
-    t = time.perf_counter()
-    bodies = [to_body(c.motion) for c in clips]
-    t_body = time.perf_counter() - t
-    t = time.perf_counter()
-    n = sum(len(window_features(b).values) for b in bodies)
-    t_feat = time.perf_counter() - t
+    clock, bodies, windows = args.clock, [], []
+    t_body = clock.time(lambda: bodies.extend(to_body(c.motion) for c in clips))
+    t_feat = clock.time(lambda: windows.extend(len(window_features(b).values) for b in bodies))
+    n = sum(windows)
     frames = sum(b.n_frames for b in bodies)
     print(f"{len(clips)} clips, {frames} frames at 30 fps: to_body {t_body:.2f} s "
           f"(forward kinematics included), window features {t_feat:.2f} s for {n} windows "
@@ -192,9 +198,8 @@ def bench_protocol(args: argparse.Namespace) -> None:
             "0",
         ] + (["--data", args.data] if args.data else [])
         print("running:", " ".join(cmd[2:]))  # fmt: skip
-        t = time.perf_counter()
-        subprocess.run(cmd, check=True)
-        print(f"default evaluation of {model.name}: {time.perf_counter() - t:.1f} s wall")
+        t = args.clock.time(lambda: subprocess.run(cmd, check=True))
+        print(f"default evaluation of {model.name}: {t:.1f} s ({args.clock.name})")
 
 
 def main() -> None:

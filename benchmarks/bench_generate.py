@@ -20,7 +20,8 @@ posture from its seed for ever). ``transitions`` takes the new state's speed ban
 streams of it, since a state whose takes differ (NVLA's tired and exhausted walks) has no one
 stream's pace.
 ``--threads N`` sets the BLAS thread count before NumPy loads (on a shared 2-core machine,
-multi-threaded BLAS spins against the other processes: 1 thread is usually fastest).
+multi-threaded BLAS spins against the other processes: 1 thread is usually fastest). Times are
+wall-clock seconds unless ``--cpu-time``.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
+
+from _common import WALL, add_clock_option, clock_of
 
 
 def _args() -> argparse.Namespace:
@@ -41,10 +43,12 @@ def _args() -> argparse.Namespace:
     p.add_argument("--threads", type=int, default=None, help="BLAS threads (set before NumPy)")
     p.add_argument("--seconds", type=float, default=3.0, help="time per speed measurement")
     p.add_argument("--seed", type=int, default=0)
+    add_clock_option(p)
     return p.parse_args()
 
 
 ARGS = _args() if __name__ == "__main__" else None
+CLOCK = WALL if ARGS is None else clock_of(ARGS)
 if ARGS is not None and ARGS.threads:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(ARGS.threads)
@@ -55,13 +59,9 @@ from affectmotion.affect import PAPER_TRANSITIONS, ZONES, zone_centre  # noqa: E
 from affectmotion.corpus.tempo import TEMPO, TempoScale  # noqa: E402
 from affectmotion.generate import quality as Q  # noqa: E402
 from affectmotion.generate.export import generation_motions  # noqa: E402
-from affectmotion.generate.sampler import (  # noqa: E402
-    Sampler,
-    generate,
-    reference_next,
-    stream_rngs,
-)
+from affectmotion.generate.sampler import Sampler, generate, stream_rngs  # noqa: E402
 from affectmotion.generate.schedule import constant, transition  # noqa: E402
+from affectmotion.mocap import kinematics as K  # noqa: E402
 from affectmotion.model.checkpoint import load_checkpoint  # noqa: E402
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig  # noqa: E402
 from affectmotion.pretrained import default_model_path  # noqa: E402
@@ -70,17 +70,6 @@ CORNERS = {"HVHA+": (1.5, 1.5), "HVLA+": (1.5, -1.5), "LVHA+": (-1.5, 1.5), "LVL
 
 
 # -- speed -------------------------------------------------------------------------------------
-def _timed(fn, seconds: float, min_calls: int = 3) -> list[float]:
-    """Call ``fn`` repeatedly for about ``seconds``; the time of every call."""
-    times: list[float] = []
-    start = time.perf_counter()
-    while len(times) < min_calls or time.perf_counter() - start < seconds:
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return times
-
-
 def _paper_coding(states: np.ndarray) -> np.ndarray:
     """The paper's context coding, value + 2, of valence/arousal states (B, 2)."""
     return (states + np.float32(2.0)).astype(np.float32)
@@ -112,16 +101,17 @@ def speed(model: FCRBM, seconds: float, seed: int, encode=_paper_coding) -> None
 
     # one stream
     st = sampler.streams(past1, stream_rngs(seed, 1))
-    lat = np.array(_timed(lambda: st.step(z1), seconds))
+    lat = np.array(CLOCK.calls(lambda: st.step(z1), seconds))
     rngs = stream_rngs(seed, 1)
     past = past1.reshape(1, -1).copy()
+    plain_sampler = Sampler(model, n_gibbs=30, fast=False)  # the model's plain kernel
 
     def plain_one() -> None:
-        v = reference_next(model, past, z1, rngs, 30)
+        v = plain_sampler.step(past, z1, rngs)
         past[:, :-D] = past[:, D:]
         past[:, -D:] = v
 
-    plain = np.array(_timed(plain_one, seconds))
+    plain = np.array(CLOCK.calls(plain_one, seconds))
     print("  (frames/s from the mean step time, and in brackets from the median: the median is")
     print("   what the machine does when no other process takes the CPU away)")
     print(
@@ -146,17 +136,18 @@ def _crowd(model, sampler, pastB, rng, seconds: float, seed: int, encode) -> Non
     B, D = len(pastB), model.config.n_visible
     zB = encode(rng.uniform(-1.5, 1.5, size=(B, 2)).astype(np.float32))
     st = sampler.streams(pastB, stream_rngs(seed, B))
-    per = np.array(_timed(lambda: st.step(zB), seconds, 2))
-    shared = np.array(_timed(lambda: st.step(zB[0]), seconds, 2))
+    per = np.array(CLOCK.calls(lambda: st.step(zB), seconds, 2))
+    shared = np.array(CLOCK.calls(lambda: st.step(zB[0]), seconds, 2))
     rngsB = stream_rngs(seed, B)
     pB = pastB.reshape(B, -1).copy()
+    plain_sampler = Sampler(model, n_gibbs=30, fast=False)
 
     def plain() -> None:
-        v = reference_next(model, pB, zB, rngsB, 30)
+        v = plain_sampler.step(pB, zB, rngsB)
         pB[:, :-D] = pB[:, D:]
         pB[:, -D:] = v
 
-    pl = np.array(_timed(plain, seconds, 2))
+    pl = np.array(CLOCK.calls(plain, seconds, 2))
     med = np.median(per)
     print(
         f"    {B:4d} agents: own states {B / per.mean():6.0f} [{B / med:6.0f}]  one state "
@@ -177,7 +168,7 @@ def pose_speed(ckpt, seconds: float, seed: int) -> None:
         crowd = Crowd(ckpt, B, rng=seed)
         state = rng.uniform(-1.5, 1.5, size=(B, 2))
         v, a = state[:, 0], state[:, 1]
-        t = np.array(_timed(lambda c=crowd, v=v, a=a: c.step(v, a), seconds, 2))
+        t = np.array(CLOCK.calls(lambda c=crowd, v=v, a=a: c.step(v, a), seconds, 2))
         med = np.median(t)
         print(
             f"    {B:4d} agents: {B / t.mean():6.0f} [{B / med:6.0f}] frames/s  (median step "
@@ -210,10 +201,10 @@ def training_motions(ckpt, data: str | None) -> list:
 def training_reference(ckpt, motions: list) -> Q.Reference:
     """The reference statistics of the checkpoint's training motions (printed)."""
     corpus = ckpt.meta.get("corpus")
-    t0 = time.perf_counter()
+    t0 = CLOCK.now()
     ref = Q.reference(motions)
     print(
-        f"training reference from {len(motions)} clips of {corpus} ({time.perf_counter() - t0:.0f}"
+        f"training reference from {len(motions)} clips of {corpus} ({CLOCK.now() - t0:.0f}"
         f" s): speed {ref.speed:.1f}/s, joint speed {ref.joint_speed:.1f}/s, per-second pose "
         f"variance {ref.variance:.1f}, largest per-frame joint change {ref.max_change:.2f}"
     )
@@ -236,7 +227,7 @@ def stability(ckpt, ref: Q.Reference, frames: int, seed: int, streams: int = 1) 
     )
     ok_all, n_bad_all = True, 0
     for name, (v, a) in states().items():
-        t0 = time.perf_counter()
+        t0 = CLOCK.now()
         with np.errstate(all="ignore"):
             gen = generate(ckpt, constant(v, a), frames, count=streams, rng=seed, progress=False)
         checks, speeds, failed = [], [], []
@@ -247,7 +238,7 @@ def stability(ckpt, ref: Q.Reference, frames: int, seed: int, streams: int = 1) 
                 continue
             s = Q.stability(m, ref)
             checks.append(s)
-            speeds.append(Q.walking_speed(m).mean())
+            speeds.append(K.walking_speed(m).mean())
             if not s.ok:
                 failed.append(gen.sources[i])
         ok = not failed
@@ -263,7 +254,7 @@ def stability(ckpt, ref: Q.Reference, frames: int, seed: int, streams: int = 1) 
                 f"stillest second {min(c.min_variance for c in checks):5.2f} x training "
                 f"variance, mean speed {np.mean(speeds):6.1f}/s "
             )
-        print(line + f"({time.perf_counter() - t0:.0f} s)")
+        print(line + f"({CLOCK.now() - t0:.0f} s)")
         if failed:
             print(f"         failing streams' seeds: {', '.join(failed)}")
     total = len(states()) * streams
@@ -291,8 +282,8 @@ def control(ckpt, seed: int, frames: int = 900, warm: int = 90, count: int = 16)
             ws, js = [], []
             for m in generation_motions(ckpt, gen) if np.all(np.isfinite(gen.rows)) else []:
                 m = m.slice(warm, m.n_frames)
-                ws.append(Q.walking_speed(m).mean())
-                js.append(Q.joint_speed(m).mean())
+                ws.append(K.walking_speed(m).mean())
+                js.append(K.joint_speed(m).mean())
             speeds.append(float(np.mean(ws)) if ws else float("nan"))
             jspeeds.append(float(np.mean(js)) if js else float("nan"))
         walk_up, joint_up = bool(np.all(np.diff(speeds) > 0)), bool(np.all(np.diff(jspeeds) > 0))
@@ -330,7 +321,7 @@ def tempo_control(ckpt, seed: int, frames: int = 600, warm: int = 90, count: int
             with np.errstate(all="ignore"):
                 gen = generate(ckpt, state, warm + frames, count=count, rng=seed)
             speeds.append(
-                np.mean([Q.walking_speed(m.slice(warm, m.n_frames)).mean() for m in
+                np.mean([K.walking_speed(m.slice(warm, m.n_frames)).mean() for m in
                          generation_motions(ckpt, gen)])
             )  # fmt: skip
         up = bool(np.all(np.diff(speeds) > 0))
@@ -361,8 +352,8 @@ def transitions(ckpt, ref: Q.Reference, seed: int) -> bool:
             continue
         m = generation_motions(ckpt, gen)[0]
         lo, hi = Q.speed_band(generation_motions(ckpt, tgt), skip=90)  # the new state's pace
-        change = Q.frame_change(m)[hold - 1 : hold + ramp]
-        speed = Q.walking_speed(m)
+        change = K.frame_change(m)[hold - 1 : hold + ramp]
+        speed = K.walking_speed(m)
         win = round(fps)
         end = hold + ramp
         reached = None
@@ -392,7 +383,7 @@ def fig5_walking(ckpt, ref: Q.Reference, motions, seeds: int = 4) -> int:
     hold, ramp, after = round(2 * fps), round(3 * fps), round(6 * fps)
 
     def height(m) -> np.ndarray:
-        body, _ = Q.body_frame(m, ref.root)
+        body, _ = K.body_frame(m, ref.root)
         return body[:, :, 1].max(axis=1) - body[:, :, 1].min(axis=1)
 
     tall = float(np.mean(np.concatenate([height(m) for m in motions])))

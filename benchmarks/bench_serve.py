@@ -9,7 +9,8 @@ percentile, worst), and frames the server skipped for that client. The server's 
 
 Without ``--model`` it trains a throwaway checkpoint at the paper's sizes (H=400, F=300, N=6,
 the ``paper`` config) for one epoch on four Bandai walks: generation speed does not depend on
-how well the model is trained.
+how well the model is trained. Frame rates and arrival times are on the wall clock: they are
+what a browser sees, so there is no ``--cpu-time`` here.
 
     python benchmarks/bench_serve.py                    # 8 clients, 10 s, paper sizes
     python benchmarks/bench_serve.py --clients 1 8 16 32 --seconds 10
@@ -32,15 +33,10 @@ from pathlib import Path
 import aiohttp
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-ZONE_CENTRES = [(v, a) for v in (1.0, 0.0, -1.0) for a in (1.0, 0.0, -1.0)]
+from affectmotion.affect import ZONES, zone_centre
+from affectmotion.paths import find_data_root
 
-
-def data_root(arg: str | None) -> Path:
-    if arg:
-        return Path(arg)
-    env = os.environ.get("AFFECTMOTION_DATA")
-    return Path(env) if env else REPO.parent / "shared" / "data"
+ZONE_CENTRES = [zone_centre(z) for z in ZONES]
 
 
 def train_throwaway(out: Path, data: Path) -> Path:
@@ -161,11 +157,12 @@ def main() -> int:
     )
     args = ap.parse_args()
 
+    print("timing: wall clock (what the browsers see)", flush=True)
     with tempfile.TemporaryDirectory(prefix="bench-serve-") as tmp:
         model = (
             Path(args.model)
             if args.model
-            else train_throwaway(Path(tmp) / "paper.npz", data_root(args.data))
+            else train_throwaway(Path(tmp) / "paper.npz", find_data_root(args.data))
         )
         all_ok = True
         for n in args.clients:

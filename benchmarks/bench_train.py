@@ -16,7 +16,8 @@
    repeat-last-frame. Every number is printed, whichever way it falls. ``--model CKPT`` scores
    a trained checkpoint instead (its representation and held-out clips), next to the baselines.
 
-Timings on a shared machine are noisy: each figure is the best of ``--repeats`` runs.
+Times are wall-clock seconds unless ``--cpu-time``; on a shared machine they are noisy, so
+each figure is the best of ``--repeats`` runs.
 """
 
 from __future__ import annotations
@@ -27,26 +28,21 @@ import math
 import os
 import platform
 import sys
-import time
 import tracemalloc
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from _common import Clock, add_clock_option, clock_of
 from affectmotion.affect import ContextCoding
 from affectmotion.corpus import load_corpus
+from affectmotion.model import CRBM, CRBMConfig, LinearAR, RepeatLast
 from affectmotion.model.backend import get_backend, torch_available
-from affectmotion.model.baselines import CRBM, CRBMConfig, LinearAR, RepeatLast
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+from affectmotion.training import TrainConfig, Trainer, TrainingSet, seed_windows
 from affectmotion.training.dataset import prepare_data
-from affectmotion.training.trainer import (
-    TrainConfig,
-    Trainer,
-    TrainingSet,
-    one_step_error,
-    repeat_last_error,
-)
+from affectmotion.training.trainer import one_step_error, repeat_last_error
 
 H, F, N, BATCH = 400, 300, 6, 100
 
@@ -122,19 +118,6 @@ class PlainFCRBM:
 
 
 # -- helpers -------------------------------------------------------------------------------
-CLOCK = time.process_time  # CPU seconds of this process: steadier than wall time when the
-# machine is shared (with one BLAS thread it is the compute time); --wall switches
-
-
-def best_of(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = CLOCK()
-        fn()
-        times.append(CLOCK() - t)
-    return min(times)
-
-
 def fast_epoch(model_cfg: FCRBMConfig, data: TrainingSet, cfg: TrainConfig, backend=None):
     def run() -> None:
         rng = np.random.default_rng(0)
@@ -215,7 +198,7 @@ def free_run_report(model, held: TrainingSet, frames: int, rng) -> dict:
 
 
 # -- sections ------------------------------------------------------------------------------
-def throughput(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
+def throughput(data: TrainingSet, D: int, repeats: int, out: dict, clock: Clock) -> None:
     print(f"\n== throughput: D={D} H={H} F={F} N={N} batch={BATCH}, {data.n_frames} frames/epoch")
     mcfg = FCRBMConfig(D, data.coding.n_inputs, H, F, N)
     # the two implementations compute the same update
@@ -236,8 +219,8 @@ def throughput(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
         cfg = TrainConfig(epochs=1, eval_every=0, checkpoint_every=0, balance=False, cd_steps=k)
         t_fast, t_plain = math.inf, math.inf
         for _ in range(repeats):  # interleaved, so that both see the same machine load
-            t_fast = min(t_fast, best_of(fast_epoch(mcfg, data, cfg), 1))
-            t_plain = min(t_plain, best_of(plain_epoch(mcfg, data, cfg), 1))
+            t_fast = min(t_fast, clock.time(fast_epoch(mcfg, data, cfg)))
+            t_plain = min(t_plain, clock.time(plain_epoch(mcfg, data, cfg)))
         rec = {
             "cd_steps": k,
             "fast_s_per_epoch": t_fast,
@@ -247,7 +230,8 @@ def throughput(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
             "ratio": t_fast / t_plain,
         }
         if torch_available():
-            t_torch = best_of(fast_epoch(mcfg, data, cfg, get_backend("torch", "cpu")), repeats)
+            torch_cpu = get_backend("torch", "cpu")
+            t_torch = clock.best_of(fast_epoch(mcfg, data, cfg, torch_cpu), repeats)
             rec["torch_cpu_s_per_epoch"] = t_torch
         rows.append(rec)
         extra = (
@@ -305,14 +289,14 @@ def memory(data: TrainingSet, D: int, out: dict) -> None:
     out["memory"] = recs
 
 
-def scaling(data: TrainingSet, D: int, repeats: int, out: dict) -> None:
+def scaling(data: TrainingSet, D: int, repeats: int, out: dict, clock: Clock) -> None:
     print("\n== cost against corpus size (CD-1, fast)")
     mcfg = FCRBMConfig(D, data.coding.n_inputs, H, F, N)
     cfg = TrainConfig(epochs=1, eval_every=0, checkpoint_every=0, balance=False)
     recs = []
     for frames in (10_000, 20_000, 40_000):
         d = subset(data, frames)
-        t = best_of(fast_epoch(mcfg, d, cfg), repeats)
+        t = clock.best_of(fast_epoch(mcfg, d, cfg), repeats)
         peak = peak_memory(fast_epoch(mcfg, d, cfg))
         rows_mib = d.rows.nbytes / 2**20
         recs.append(
@@ -338,6 +322,7 @@ def quality(
     save: Path | None,
     noises: list[float],
     crbm: bool,
+    clock: Clock,
     trained: dict | None = None,
 ) -> None:
     """``trained``: name -> an already trained model, scored beside those trained here."""
@@ -366,7 +351,7 @@ def quality(
     variants.update({name: ("trained", None) for name in trained or {}})
     for name, (kind, cfg) in variants.items():
         rng = np.random.default_rng(0)
-        t = time.perf_counter()
+        t = clock.now()
         if kind == "trained":
             model = trained[name]
         else:
@@ -375,7 +360,7 @@ def quality(
             else:
                 model = CRBM.init(CRBMConfig(D, L, H, N), rng)
             Trainer(model, tr, cfg, rng, progress=True).run()
-        secs = time.perf_counter() - t
+        secs = clock.now() - t
         r = {
             "train_seconds": secs,
             "one_step": one_step_error(model, held, idx, np.random.default_rng(1), n_gibbs=30),
@@ -393,7 +378,7 @@ def quality(
                 Checkpoint(
                     model=model,
                     representation=prep.representation,
-                    seeds=tr.seed_windows(16),
+                    seeds=seed_windows(tr, 16),
                     context=tr.coding,
                     config={"train": cfg.to_dict()},
                     meta={"corpus": "bandai-walk"},
@@ -425,7 +410,7 @@ def main() -> int:
     ap.add_argument("--quality-epochs", type=int, default=200)
     ap.add_argument("--skip", nargs="*", default=[], help="throughput memory scaling quality")
     ap.add_argument("--json", default=None, help="write the figures here")
-    ap.add_argument("--wall", action="store_true", help="time with the wall clock, not CPU time")
+    add_clock_option(ap)
     ap.add_argument("--save-models", default=None, help="folder for the quality models")
     ap.add_argument(
         "--past-noise",
@@ -441,9 +426,7 @@ def main() -> int:
         help="score this trained checkpoint on its held-out clips (quality only, trains nothing)",
     )
     args = ap.parse_args()
-    global CLOCK
-    if args.wall:
-        CLOCK = time.perf_counter
+    clock = clock_of(args)
     threads = os.environ.get("OPENBLAS_NUM_THREADS")
     if threads and torch_available():
         import torch
@@ -454,9 +437,9 @@ def main() -> int:
         "cpus": os.cpu_count(),
         "numpy": np.__version__,
         "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
-        "clock": "wall" if args.wall else "process CPU time",
+        "clock": clock.name,
     }
-    t0 = time.perf_counter()
+    t0 = clock.now()
     clips = load_corpus("bandai-walk", args.data, progress=True)
     trained = None
     if args.model:
@@ -481,19 +464,20 @@ def main() -> int:
     D = prep.train.n_visible
     print(
         f"bandai-walk: D={D}, {prep.train.n_frames} training frames, "
-        f"{prep.heldout.n_frames} held-out frames ({time.perf_counter() - t0:.1f} s)"
+        f"{prep.heldout.n_frames} held-out frames ({clock.now() - t0:.1f} s)"
     )
     if "throughput" not in args.skip:
-        throughput(prep.train, D, args.repeats, out)
+        throughput(prep.train, D, args.repeats, out, clock)
     if "memory" not in args.skip:
         memory(prep.train, D, out)
     if "scaling" not in args.skip:
-        scaling(prep.train, D, args.repeats, out)
+        scaling(prep.train, D, args.repeats, out, clock)
     if "quality" not in args.skip:
         save = Path(args.save_models) if args.save_models else None
         if save:
             save.mkdir(parents=True, exist_ok=True)
-        quality(prep, args.quality_epochs, out, save, args.past_noise, not args.no_crbm, trained)
+        noise, crbm = args.past_noise, not args.no_crbm
+        quality(prep, args.quality_epochs, out, save, noise, crbm, clock, trained)
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2))
     return 0

@@ -1,16 +1,14 @@
-"""Shared by the generation tests: real Bandai walks, a random-weight checkpoint (for the
-sampler's arithmetic) and a small FCRBM trained with the project's trainer (for behaviour).
+"""Shared by the generation and training tests: real Bandai walks, a random-weight checkpoint
+(for the sampler's arithmetic) and small FCRBMs trained by :func:`affectmotion.training.train`
+(for behaviour).
 
-The trained model is built once and cached under pytest's cache folder, keyed by the training
+The small model is built once and cached under pytest's cache folder, keyed by the training
 settings and the source of the code that produces it, so a repeated run does not retrain.
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +19,7 @@ from affectmotion.corpus.clip import Clip
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.training.dataset import prepare_data
+from affectmotion.training import load_config, prepare_data, seed_windows, train
 
 REPO = Path(__file__).resolve().parents[1]
 #: the dataset-1 walks with an affect label, one zone each (HVLA is not recorded);
@@ -71,76 +69,58 @@ def random_checkpoint(
     return Checkpoint(
         model=model,
         representation=prep.representation,
-        seeds=prep.train.seed_windows(4),
+        seeds=seed_windows(prep.train, 4),
         context=coding,
     )
 
 
+#: the code a trained model depends on (all of it but evaluation, the apps and the CLI)
+CODE = REPO / "src" / "affectmotion"
+NOT_CODE = ("apps", "evaluate", "cli")
+
+
 def _cache_key(data_root: Path) -> str:
     h = hashlib.sha256(repr(sorted(SMALL.items())).encode())
-    for rel in (
-        "model/train.py",
-        "model/fcrbm.py",
-        "model/data.py",
-        "model/checkpoint.py",
-        "commands/train.py",
-        "representation/pipeline.py",
-        "representation/root.py",
-        "representation/expmap.py",
-    ):
-        h.update((REPO / "src" / "affectmotion" / rel).read_bytes())
+    for path in sorted(CODE.rglob("*")):
+        rel = path.relative_to(CODE)
+        if path.suffix in (".py", ".toml") and rel.parts[0] not in NOT_CODE:
+            h.update(str(rel).encode() + path.read_bytes())
     for p in walk_paths(data_root):
         h.update(f"{p.name}:{p.stat().st_size}".encode())
     return h.hexdigest()[:16]
 
 
-def trained_checkpoint_path(data_root: Path, cache_dir: Path) -> Path:
-    """Train the small model with ``affectmotion train`` on a manifest of the walks (once per
-    cache key; the trainer runs in a subprocess with single-threaded BLAS)."""
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    out = cache_dir / f"fcrbm-small-{_cache_key(data_root)}.npz"
-    if out.is_file():
-        return out
+def walks_manifest(data_root: Path, folder: Path) -> Path:
+    """A manifest (``walks.csv`` in ``folder``) of the labelled walks, as a user would write."""
     table = read_annotation()
-    manifest = cache_dir / "walks.csv"
     lines = ["path,valence,arousal"]
     for p in walk_paths(data_root):
         v, a = table[p.stem.split("_")[2]]
         lines.append(f"{p},{v},{a}")
+    manifest = folder / "walks.csv"
     manifest.write_text("\n".join(lines) + "\n")
+    return manifest
+
+
+def trained_checkpoint_path(data_root: Path, cache_dir: Path) -> Path:
+    """Train the small model (the paper's settings at 64 hidden units and 48 factors) on a
+    manifest of the walks, once per cache key."""
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    out = cache_dir / f"fcrbm-small-{_cache_key(data_root)}.npz"
+    if out.is_file():
+        return out
+    config = load_config("paper").with_overrides(
+        {
+            ("model", "n_hidden"): SMALL["n_hidden"],
+            ("model", "n_factors"): SMALL["n_factors"],
+            ("train", "epochs"): SMALL["epochs"],
+            ("data", "holdout"): ["none"],
+            ("train", "eval_every"): 0,
+            ("train", "checkpoint_every"): 0,
+        }
+    )
     tmp = out.with_suffix(".part.npz")
-    cmd = [
-        sys.executable,
-        "-m",
-        "affectmotion.cli",
-        "train",
-        "--corpus",
-        str(manifest),
-        "--out",
-        str(tmp),
-        "--config",
-        "paper",
-        "--hidden",
-        str(SMALL["n_hidden"]),
-        "--factors",
-        str(SMALL["n_factors"]),
-        "--epochs",
-        str(SMALL["epochs"]),
-        "--holdout",
-        "none",
-        "--eval-every",
-        "0",
-        "--checkpoint-every",
-        "0",
-        "--seed",
-        str(SMALL["seed"]),
-        "--force",
-        "--quiet",
-    ]
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
-    if res.returncode != 0:
-        raise RuntimeError(f"training the test model failed:\n{res.stdout}\n{res.stderr}")
+    train(str(walks_manifest(data_root, cache_dir)), config, seed=SMALL["seed"], out=tmp)
     tmp.replace(out)
     return out
 
@@ -160,7 +140,7 @@ def random_positions_checkpoint(data_root: Path, n_clips: int = 3) -> Checkpoint
     return Checkpoint(
         model=FCRBM.init(cfg, np.random.default_rng(0)),
         representation=prep.representation,
-        seeds=prep.train.seed_windows(2),
+        seeds=seed_windows(prep.train, 2),
         context=coding,
     )
 
@@ -173,15 +153,16 @@ def cache_dir(request, tmp_path_factory) -> Path:
     return tmp_path_factory.getbasetemp() / "affectmotion-generate"
 
 
-def train_tiny_from_manifest(rows: list[str], data_root: Path, tmp_path: Path, *flags: str) -> Path:
-    """``affectmotion train`` (small config, 8 hidden, 4 factors, 1 epoch, no held-out clips)
-    on a manifest of ``rows`` (its header first) written to ``tmp_path``; the checkpoint's path."""
-    from affectmotion.cli.main import main
-
+def train_tiny_from_manifest(
+    rows: list[str], data_root: Path, tmp_path: Path, **data: object
+) -> Path:
+    """A tiny model (small config, 8 hidden, 4 factors, 1 epoch, no held-out clips, ``[data]``
+    settings ``data``) trained on a manifest of ``rows`` (its header first) written to
+    ``tmp_path``; the checkpoint's path."""
     corpus = tmp_path / "walks.csv"
     corpus.write_text("\n".join(rows) + "\n")
     out = tmp_path / "m.npz"
-    args = ["train", "--corpus", str(corpus), "--data", str(data_root), "--out", str(out)]
-    small = ["--config", "small", "--hidden", "8", "--factors", "4", "--epochs", "1"]
-    assert main([*args, *small, "--holdout", "none", "--quiet", *flags]) == 0
+    overrides = {("model", "n_hidden"): 8, ("model", "n_factors"): 4, ("train", "epochs"): 1}
+    overrides |= {("data", "holdout"): ["none"]} | {("data", k): v for k, v in data.items()}
+    train(str(corpus), load_config("small").with_overrides(overrides), out=out, data_root=data_root)
     return out

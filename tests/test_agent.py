@@ -162,3 +162,25 @@ def test_bad_calls_are_refused(ckpt) -> None:
         crowd.step_context(np.zeros((3, 2)))
     with pytest.raises(ConfigError, match="record"):
         crowd.rows(0)
+    # programming errors show a traceback, not a one-line user error
+    with pytest.raises(TypeError, match="Generator"):
+        crowd.add(7)  # type: ignore[arg-type]
+    with pytest.raises(IndexError, match="no agent 2"):
+        crowd.remove(2)
+    with pytest.raises(RuntimeError, match="poses=False"):
+        Crowd(ckpt, 1, rng=0, n_gibbs=GIBBS, poses=False).step(0.0, 0.0)
+
+
+def test_a_sampler_and_settings_beside_it_are_refused(ckpt) -> None:
+    from affectmotion.generate.sampler import Sampler
+
+    s = Sampler.for_checkpoint(ckpt, n_gibbs=2)
+    for setting in ({"n_gibbs": 5}, {"init_noise": 0.1}):
+        with pytest.raises(TypeError, match=next(iter(setting))):
+            Agent(ckpt, rng=1, sampler=s, **setting)
+    with pytest.raises(TypeError, match="guard"):
+        Crowd(ckpt, 1, rng=1, sampler=s, guard=None)
+    # the sampler's own settings are used: the same frames as a crowd built with them
+    a, b = Agent(ckpt, rng=3, sampler=s), Agent(ckpt, rng=3, n_gibbs=2)
+    for _ in range(3):
+        np.testing.assert_array_equal(a.step(0.5, 0.5).positions, b.step(0.5, 0.5).positions)

@@ -11,15 +11,18 @@ import pytest
 from affectmotion.errors import ConfigError
 from affectmotion.model.backend import NumpyBackend, get_backend
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.training.trainer import TrainConfig, Trainer, TrainingSet
+from affectmotion.training import TrainConfig, Trainer, TrainingSet
 
 
-def test_importing_the_model_package_does_not_import_torch() -> None:
+def test_importing_the_model_package_imports_neither_torch_nor_a_higher_layer() -> None:
     code = (
-        "import sys, affectmotion.model, affectmotion.training.trainer;"
-        "import affectmotion.model.checkpoint;"
-        "import affectmotion.model.baselines;"
-        "sys.exit(1 if 'torch' in sys.modules else 0)"
+        "import sys, affectmotion.model, affectmotion.model.checkpoint;"
+        "import affectmotion.model.baselines, affectmotion.model.crbm;"
+        "above = {'training', 'generate', 'evaluate', 'apps', 'cli'};"
+        "up = [m for m in sys.modules if m.split('.')[0] == 'affectmotion' and "
+        "m.split('.')[1:2] and m.split('.')[1] in above];"
+        "import affectmotion.training.trainer;"
+        "sys.exit(3 if up else 1 if 'torch' in sys.modules else 0)"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 

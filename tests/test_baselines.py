@@ -4,21 +4,19 @@ FCRBM's predict_next / generate interface."""
 from __future__ import annotations
 
 import itertools
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from affectmotion.affect import ContextCoding
 from affectmotion.model.backend import NumpyBackend
-from affectmotion.model.baselines import CRBM, CRBMConfig, LinearAR, RepeatLast
+from affectmotion.model.baselines import LinearAR, RepeatLast
+from affectmotion.model.crbm import CRBM, CRBMConfig
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.training.trainer import (
-    TrainConfig,
-    Trainer,
-    TrainingSet,
-    one_step_error,
-    repeat_last_error,
-)
+from affectmotion.training import TrainConfig, Trainer, TrainingSet
+from affectmotion.training.trainer import one_step_error, repeat_last_error
 
 
 def linear_system(seed: int = 0, T: int = 300):
@@ -61,6 +59,34 @@ def test_linear_ar_recovers_a_known_linear_system() -> None:
     np.testing.assert_allclose(lin.generate(seed, ctx), clips[1][0][2:52], atol=1e-3)
     # the coefficients are the true ones: [A(t-2); A(t-1); C; c0]
     np.testing.assert_allclose(lin.coef, np.vstack([A2, A1, C, c0[None]]), atol=1e-4)
+
+
+class Frames:
+    """The least a LinearAR fit reads (model.protocol.FrameData), without training/: clips of
+    rows with a constant public context each, end to end."""
+
+    def __init__(self, clips: list, order: int) -> None:
+        self.rows = np.concatenate([r for r, _ in clips])
+        self.z = np.concatenate([np.tile(c + 2.0, (len(r), 1)) for r, c in clips])
+        self.order = order
+        self.coding = ContextCoding(names=("c0", "c1"))
+        starts = np.cumsum([0] + [len(r) for r, _ in clips])
+        self.valid = np.concatenate([np.arange(s + order, e) for s, e in pairwise(starts)])
+        self.n_frames, self.n_visible = len(self.valid), self.rows.shape[1]
+
+    def batch(self, idx: np.ndarray):
+        p = np.stack([self.rows[i - self.order : i].reshape(-1) for i in idx])
+        return self.rows[idx], p, self.z[idx]
+
+
+def test_linear_ar_fits_any_frame_data_like_a_training_set() -> None:
+    clips, _ = linear_system()
+    frames = Frames(clips, order=2)
+    ours = LinearAR.fit(frames)
+    theirs = LinearAR.fit(TrainingSet.from_clips(clips, order=2))
+    np.testing.assert_array_equal(ours.coef, theirs.coef)
+    with pytest.raises(ValueError, match="order"):
+        LinearAR.fit(frames, order=3)
 
 
 def test_linear_ar_on_real_walks_beats_repeat_last(data_root: Path) -> None:

@@ -12,7 +12,6 @@ import pytest
 
 from affectmotion.affect import ContextCoding
 from affectmotion.errors import CheckpointError, ConfigError
-from affectmotion.model.baselines import CRBM, CRBMConfig
 from affectmotion.model.checkpoint import (
     FORMAT_VERSION,
     Checkpoint,
@@ -22,8 +21,9 @@ from affectmotion.model.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from affectmotion.model.crbm import CRBM, CRBMConfig
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.training.trainer import TrainingSet
+from affectmotion.training import TrainingSet, seed_windows
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def make_checkpoint(real: dict, learn_R: bool = True) -> Checkpoint:
     return Checkpoint(
         model=model,
         representation=real["rep"],
-        seeds=data.seed_windows(3),
+        seeds=seed_windows(data, 3),
         context=data.coding,
         config={"train": {"epochs": 9}, "seed": 4},
         meta={"corpus": "two walks", "history": [{"epoch": 1, "recon_error": float("nan")}]},
@@ -212,14 +212,14 @@ def test_seed_set_checks_shapes() -> None:
 )
 def test_shipped_models_are_complete_checkpoints(name: str, epochs: int, context: tuple) -> None:
     from affectmotion.pretrained import model_path
-    from affectmotion.training.trainer import TrainConfig
+    from affectmotion.training.config import stored_config
 
     ck = load_checkpoint(model_path(name))
     corpus = name.removesuffix("-2000").removesuffix("-tempo")
     assert ck.meta["corpus"] == corpus and ck.train_state is None
     # its training settings are today's (resume, evaluate --holdout-zone and the CRBM baseline
     # read them back)
-    cfg = TrainConfig.from_dict(ck.config["train"])
+    cfg = stored_config(ck.config, name).train
     assert cfg.epochs == len(ck.history) == epochs
     assert ck.context.names == context and tuple(ck.config["data"]["context"]) == context
     assert ck.context.constant and ck.model.config.n_context == len(context) + 1

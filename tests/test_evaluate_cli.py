@@ -29,8 +29,9 @@ def _report(folder) -> dict:
 
 
 def test_files_mode_on_recordings(tmp_path, data_root, capsys):
-    from affectmotion.evaluate.protocol import featurise, load_files
+    from affectmotion.evaluate.protocols import load_files
     from affectmotion.evaluate.recogniser import AffectRecogniser
+    from affectmotion.evaluate.table import featurise
 
     d1 = data_root / "bandai/dataset-1/data"
     commanded = {"happy": (1, 1), "sad": (-1, -1), "angry": (-1, 1), "tired": (0, -1)}
@@ -94,6 +95,31 @@ def test_user_errors_are_one_line(argv, message, tmp_path, capsys, monkeypatch):
     assert main(["evaluate", *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+
+
+def test_library_entry_points_check_their_inputs_first(tmp_path, data_root):
+    """The run functions the command calls reject bad settings before any slow work."""
+    from affectmotion.errors import ConfigError, MocapFormatError
+    from affectmotion.evaluate import (
+        EvaluationSettings,
+        GenerationSettings,
+        evaluate_files,
+        evaluate_model,
+    )
+
+    settings = EvaluationSettings(out=tmp_path / "o", data=data_root)
+    with pytest.raises(ConfigError, match="unknown baseline 'nope'"):
+        evaluate_model(None, settings, GenerationSettings(baselines=("nope",)))
+    with pytest.raises(ConfigError, match="not both"):
+        evaluate_model(None, settings, GenerationSettings(baselines=("crbm",), crbm="c.npz"))
+    with pytest.raises(MocapFormatError, match=r"missing\.bvh: no such file"):
+        evaluate_files([tmp_path / "missing.bvh"], settings)
+    labels = tmp_path / "labels.csv"
+    labels.write_text("file,valence,arousal\nother.bvh,1,1\n")
+    walk = data_root / "bandai/dataset-1/data/dataset-1_walk_happy_002.bvh"
+    with pytest.raises(ConfigError, match="no file matches a row of the labels"):
+        evaluate_files([walk], settings, labels=labels)
+    assert not (tmp_path / "o").exists()
 
 
 def test_bad_labels_file(tmp_path, data_root, capsys):

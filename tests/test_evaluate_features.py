@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from affectmotion.evaluate.body import Body, to_body
 from affectmotion.evaluate.features import (
     FEATURE_NAMES,
     FEATURES,
-    Body,
-    to_body,
     window_features,
     window_starts,
 )
@@ -143,10 +142,19 @@ def test_short_clip_gives_no_rows(walks):
 def test_savitzky_golay_matches_scipy():
     from scipy.signal import savgol_filter
 
-    from affectmotion.evaluate.features import _savgol
+    from affectmotion.evaluate.body import _savgol
 
     x = np.random.default_rng(0).normal(size=(50, 4, 3)).cumsum(axis=0)
     for deriv in (1, 2, 3):
         ours = _savgol(x, 7, 3, deriv, 1 / 30)
         ref = savgol_filter(x, 7, 3, deriv=deriv, delta=1 / 30, axis=0, mode="interp")
         np.testing.assert_allclose(ours, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+
+
+def test_body_caches_derived_quantities(walks):
+    body = to_body(walks["normal"])
+    calls = []
+    first = body.cached("n", lambda: calls.append(1) or len(calls))
+    assert body.cached("n", lambda: calls.append(1) or len(calls)) == first == 1
+    assert body.kinematics() is body.kinematics()  # computed once
+    assert body.slice(0, 10).cached("n", lambda: 7) == 7  # a slice has its own cache

@@ -7,10 +7,9 @@ import pytest
 from scipy import stats
 
 from affectmotion.corpus import load_corpus
-from affectmotion.errors import ConfigError
 from affectmotion.evaluate import metrics as M
-from affectmotion.evaluate.features import Body, to_body
-from affectmotion.evaluate.protocol import featurise
+from affectmotion.evaluate.body import Body, to_body
+from affectmotion.evaluate.table import featurise
 from affectmotion.mocap.bvh import read_bvh
 
 
@@ -37,7 +36,7 @@ def test_mann_whitney_detects_a_shift():
     same = M.mann_whitney_u(rng.normal(size=60), rng.normal(size=60))
     shifted = M.mann_whitney_u(rng.normal(1.5, 1, 60), rng.normal(size=60))
     assert shifted.p < 1e-6 < 0.01 < same.p and shifted.effect > 0.5
-    with pytest.raises(ConfigError):
+    with pytest.raises(ValueError):
         M.mann_whitney_u([], [1.0])
 
 
@@ -126,7 +125,7 @@ def test_npss():
     near = np.stack([np.sin(2 * np.pi * 1.25 * t), np.cos(2 * np.pi * 2.25 * t)], axis=1)
     far = np.stack([np.sin(2 * np.pi * 4.0 * t), np.cos(2 * np.pi * 6.0 * t)], axis=1)
     assert 0 < M.npss(a, near) < M.npss(a, far)
-    with pytest.raises(ConfigError):
+    with pytest.raises(ValueError):
         M.npss(a, a[:-1])
 
 

@@ -10,18 +10,13 @@ import numpy as np
 import pytest
 
 from affectmotion.corpus import load_corpus
+from affectmotion.corpus.labels import read_labels
 from affectmotion.errors import ConfigError
-from affectmotion.evaluate.features import Body
-from affectmotion.evaluate.protocol import (
-    assemble_report,
-    build_reference,
-    featurise,
-    read_labels,
-    score_clips,
-    score_recorded,
-    set_plot_data,
-)
+from affectmotion.evaluate.assembly import assemble_report, set_plot_data
+from affectmotion.evaluate.body import Body
 from affectmotion.evaluate.report import json_safe, write_report
+from affectmotion.evaluate.scoring import build_reference, score_clips, score_recorded
+from affectmotion.evaluate.table import featurise
 
 BROWSER_ARGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",

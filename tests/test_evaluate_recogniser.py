@@ -5,22 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from affectmotion.affect import level_of, levels_of, zone_code, zone_of
 from affectmotion.corpus import load_corpus
 from affectmotion.errors import CheckpointError, ConfigError
-from affectmotion.evaluate.protocol import (
-    affect_scores,
-    featurise,
-    held_out,
-    held_out_summary,
-    train_recogniser,
-)
 from affectmotion.evaluate.recogniser import (
     AffectRecogniser,
     _logistic,
     group_folds,
-    level_of,
+    held_out,
+    train_recogniser,
     zone_weights,
 )
+from affectmotion.evaluate.scoring import affect_scores, held_out_summary
+from affectmotion.evaluate.table import featurise
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +72,7 @@ def test_save_load_roundtrip(table, tmp_path):
     assert back.feature_names == rec.feature_names and back.settings == rec.settings
     # the training data are recognised well (a fitted model, not a constant)
     levels = rec.predict_levels(table.x)
-    assert np.mean(levels[:, 1] == level_of(table.window_y[:, 1])) > 0.8
+    assert np.mean(levels[:, 1] == levels_of(table.window_y[:, 1])) > 0.8
     np.savez(tmp_path / "other.npz", a=np.zeros(3))
     with pytest.raises(CheckpointError, match="not a recogniser"):
         AffectRecogniser.load(tmp_path / "other.npz")
@@ -91,12 +88,12 @@ def test_guards(table):
     with pytest.raises(ConfigError, match="valence"):
         AffectRecogniser().fit(lab.x, y)
     rec = AffectRecogniser()
-    with pytest.raises(ConfigError, match="not fitted"):
+    with pytest.raises(RuntimeError, match="not fitted"):  # a programming error, not a user's
         rec.predict_values(lab.x)
     rec.fit(lab.x, lab.window_y)
-    with pytest.raises(ConfigError, match="features"):
+    with pytest.raises(ValueError, match="features"):
         rec.predict_values(lab.x[:, :5])
-    with pytest.raises(ConfigError, match="no windows"):
+    with pytest.raises(ValueError, match="no windows"):
         rec.rate_clip(lab.x[:0])
 
 
@@ -122,3 +119,13 @@ def test_logistic_separates_and_never_predicts_an_absent_class():
     pred = np.argmax(x @ coef + b, axis=1)
     assert np.mean(pred == labels) > 0.97
     assert not np.any(pred == 1)
+
+
+def test_vectorised_levels_and_zone_codes_agree_with_the_scalar_ones():
+    values = np.array([[-2.0, -0.34], [-1 / 3, 0.0], [1 / 3, 0.34], [np.nan, 5.0]])
+    levels = levels_of(values)
+    assert levels.dtype == np.int64 and levels.shape == values.shape
+    assert levels.tolist() == [[level_of(v) for v in row] for row in values]
+    for (v, a), (lv, la) in zip(values, levels, strict=True):
+        assert zone_code(lv, la) == zone_of(v, a)
+    assert zone_code(np.int64(1), -1) == "HVLA"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from affectmotion.evaluate.features import detect_units, to_body
+from affectmotion.evaluate.body import detect_units, to_body
 from affectmotion.evaluate.roles import (
     REQUIRED_ROLES,
     ROLES,

@@ -191,7 +191,7 @@ def test_position_models_write_csv_and_refuse_bvh(data_root: Path, tmp_path) -> 
     from affectmotion.corpus import load_corpus
     from affectmotion.model.checkpoint import Checkpoint
     from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-    from affectmotion.training.dataset import prepare_data
+    from affectmotion.training import prepare_data, seed_windows
 
     clips = load_corpus("moda-positions", data_root)[:3]
     prep = prepare_data(clips, ContextCoding(), 6, holdout=["none"])
@@ -199,7 +199,7 @@ def test_position_models_write_csv_and_refuse_bvh(data_root: Path, tmp_path) -> 
     ck = Checkpoint(
         model=FCRBM.init(cfg, np.random.default_rng(0)),
         representation=prep.representation,
-        seeds=prep.train.seed_windows(2),
+        seeds=seed_windows(prep.train, 2),
     )
     gen = generate(ck, np.zeros((20, 2), np.float32), 20, rng=0, n_gibbs=3)
     (path,) = export_generation(ck, gen, tmp_path / "pts.csv", "csv")

@@ -1,5 +1,6 @@
 """The FCRBM's equations: statistics are minus energy gradients, conditionals agree with the
-energy (brute-force enumeration on a tiny model), free energy, CD-k, generation."""
+energy (brute-force enumeration on a tiny model), free energy, CD-k, generation, and the fast
+sampling kernel against the plain conditionals."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ import numpy as np
 import pytest
 
 from affectmotion.model.backend import NumpyBackend
-from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+from affectmotion.model.fcrbm import FCRBM, FCRBMConfig, FCRBMKernel
+from affectmotion.model.gibbs import GibbsKernel
 
 F64 = NumpyBackend("float64")
 
@@ -259,3 +261,53 @@ def test_predict_next_and_generate() -> None:
     assert gb.shape == (2, 10, 5)
     with pytest.raises(ValueError):
         m.predict_next(past[:, :2], z, rng)
+
+
+def plain_step(m: FCRBM, past, z, noise, u, init_noise: float) -> np.ndarray:
+    """The generation step written out over the model's conditionals (u is (B, n_gibbs, H))."""
+    c = m.condition(past, z)
+    v = past[:, -m.n_visible :] + np.float32(init_noise) * noise
+    for i in range(u.shape[1]):
+        v = m.visible_mean((m.hidden_probs(v, c) > u[:, i]).astype(np.float32), c)
+    return m.visible_mean(m.hidden_probs(v, c), c)
+
+
+@pytest.mark.parametrize("F", [16, 4])  # L D H <= (D + H) F (z-scaled products), or factors
+@pytest.mark.parametrize("learn_R", [False, True])
+@pytest.mark.parametrize("same_context", [False, True])
+def test_the_fast_kernel_computes_the_plain_conditionals(
+    F: int, learn_R: bool, same_context: bool
+) -> None:
+    cfg = FCRBMConfig(
+        n_visible=6, n_context=3, n_hidden=10, n_factors=F, order=2, learn_R=learn_R,
+        n_features=4 if learn_R else None,
+    )  # fmt: skip
+    m = FCRBM.init(cfg, np.random.default_rng(0))
+    for k in m.params:
+        m.params[k] *= np.float32(30.0)  # every term matters
+    rng = np.random.default_rng(1)
+    B, K = 4, 6
+    past = rng.standard_normal((B, 12), dtype=np.float32)
+    z = (1 + 2 * rng.random((1 if same_context else B, 3))).astype(np.float32)
+    z = np.ascontiguousarray(np.broadcast_to(z, (B, 3)))
+    noise = rng.standard_normal((B, 6), dtype=np.float32)
+    u = rng.random((B, K, 10), dtype=np.float32)
+    kernel = m.sampling_kernel(K, 0.3)
+    assert isinstance(kernel, FCRBMKernel) and kernel.linear_ok == (F == 16)
+    want = plain_step(m, past, z, noise, u, 0.3)
+    assert np.abs(want).max() > 0.1
+    np.testing.assert_allclose(kernel.step(past, z, noise, u), want, rtol=1e-4, atol=1e-4)
+    plain = m.sampling_kernel(K, 0.3, fast=False)
+    assert isinstance(plain, GibbsKernel)
+    np.testing.assert_allclose(plain.step(past, z, noise, u), want, rtol=1e-6, atol=1e-6)
+    # the kernel holds a copy of the parameters: training on does not change it
+    before = kernel.step(past, z, noise, u)
+    m.params["Wv"] *= 0
+    np.testing.assert_array_equal(kernel.step(past, z, noise, u), before)
+
+
+def test_only_numpy_float32_models_get_the_fast_kernel() -> None:
+    cfg = FCRBMConfig(n_visible=3, n_context=2, n_hidden=4, n_factors=5, order=2)
+    m = FCRBM.init(cfg, np.random.default_rng(0))
+    assert isinstance(m.sampling_kernel(3, 0.05), FCRBMKernel)
+    assert isinstance(m.to(F64).sampling_kernel(3, 0.05), GibbsKernel)

@@ -20,10 +20,11 @@ from affectmotion.apps.render import (
     load_render_clip,
     render_clips,
     render_file,
+    render_files,
     render_strip,
     strip_image,
 )
-from affectmotion.apps.render.strip import label_texts
+from affectmotion.apps.render.labels import label_texts
 from affectmotion.apps.render.video import frame_indices
 from affectmotion.cli.main import main
 from affectmotion.errors import AffectMotionError, ConfigError, MocapFormatError
@@ -293,6 +294,25 @@ def test_render_file_by_suffix(tmp_path: Path, data_root: Path):
     assert Image.open(out).format == "PNG"
     out = render_file(data_root / MODA_CSV, tmp_path / "m.gif", frames=40, progress=False)
     assert iio.imread(out, index=None).shape[0] == 10  # 40 frames at 120 fps -> 10 at 30
+
+
+def test_render_files_side_by_side_with_titles_and_label_files(tmp_path: Path, data_root: Path):
+    paths = [data_root / WALK, data_root / WALK_HAPPY]
+    n = read_bvh(paths[0]).n_frames
+    labels = tmp_path / "v.npy"
+    np.save(labels, np.linspace(-1, 1, n))  # one value per frame of the file
+    done = render_files(paths, tmp_path / "two.png", titles=["a", ""], labels=[labels, None],
+                        frames=64, every=32)  # fmt: skip
+    assert (done.path, done.n_clips, done.n_frames) == (tmp_path / "two.png", 2, 64)
+    single = render_files(paths[:1], tmp_path / "one.png", frames=64, every=32)
+    assert Image.open(done.path).size[1] > Image.open(single.path).size[1]  # two strips stacked
+    with pytest.raises(ConfigError, match="--titles has 1 titles for 2 inputs"):
+        render_files(paths, tmp_path / "x.png", titles=["a"])
+    with pytest.raises(ConfigError, match="frame strips"):
+        render_files(paths, tmp_path / "x.gif", labels=[labels, labels])
+    with pytest.raises(ConfigError, match=rf"213 rows, got shape \({n},\)"):  # the file's frames
+        render_files(paths[1:], tmp_path / "x.png", labels=[labels])
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "x.gif").exists()
 
 
 # -- errors --------------------------------------------------------------------------------------

@@ -13,8 +13,14 @@ from scipy.spatial.transform import Rotation
 from affectmotion.errors import ConfigError
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.resample import resample
-from affectmotion.representation import Representation, RootStart
+from affectmotion.representation import (
+    PointRepresentation,
+    Representation,
+    RootStart,
+    RotationRepresentation,
+)
 from affectmotion.representation.expmap import matrices_to_expmap
+from affectmotion.representation.layout import ROOT_DELTAS
 
 TOL_CM = 0.1  # the bound, in file units (Bandai: cm; MoDa: the file's units)
 
@@ -357,3 +363,92 @@ def test_user_errors(bandai_rep, bandai_walk, moda_bvh, moda_csv):
         bandai_rep.inverse_transform(
             np.zeros((4, bandai_rep.n_dims_)), skeleton=moda_bvh[0].skeleton
         )
+
+
+# -- kinds, column layout, stepwise inverse ---------------------------------------------------
+
+
+def test_a_representation_becomes_the_kind_of_its_motions(bandai_rep, moda_csv):
+    clip = next(iter(moda_csv.values()))
+    points = Representation().fit([clip])
+    assert type(bandai_rep) is RotationRepresentation and bandai_rep.kind_ == "bvh"
+    assert type(points) is PointRepresentation and points.kind_ == "positions"
+    for rep in (bandai_rep, points):
+        arrays, meta = rep.to_state()
+        assert type(Representation.from_state(arrays, meta)) is type(rep)
+        assert type(type(rep).from_state(arrays, meta)) is type(rep)
+    arrays, meta = points.to_state()
+    with pytest.raises(ConfigError, match="not a RotationRepresentation"):
+        RotationRepresentation.from_state(arrays, meta)
+    with pytest.raises(ConfigError, match="unknown representation kind"):
+        Representation.from_state(arrays, {**meta, "kind": "quaternions"})
+    with pytest.raises(ConfigError, match="not a BVH motion"):
+        RotationRepresentation().fit([clip])
+
+
+def test_shipped_checkpoints_name_the_generic_class_and_load_as_their_kind():
+    from affectmotion.model.checkpoint import load_checkpoint
+    from affectmotion.pretrained import model_path
+
+    for name, kind in (
+        ("bandai-walk", RotationRepresentation),
+        ("moda-positions", PointRepresentation),
+    ):
+        with np.load(model_path(name)) as z:
+            meta = json.loads(z["__meta__"].tobytes().decode("utf-8"))
+        assert (
+            meta["representation"]["class"] == "affectmotion.representation.pipeline:Representation"
+        )
+        assert type(load_checkpoint(model_path(name)).representation) is kind
+
+
+def test_the_column_layout_says_which_raw_column_is_which(bandai_rep, moda_csv):
+    names = np.array(bandai_rep.all_names_)
+    lay = bandai_rep.layout_
+    assert lay.names == bandai_rep.all_names_ and lay.part_columns.stop == len(names)
+    assert list(names[lay.root_deltas]) == list(ROOT_DELTAS)
+    assert names[lay.height] == "root.height"
+    assert list(names[lay.tilt_columns]) == ["root.tilt.x", "root.tilt.y", "root.tilt.z"]
+    joints = names[lay.part_columns].reshape(-1, 3)
+    assert [j[0].rsplit(".", 2)[0] for j in joints] == list(lay.parts)
+    assert all(j[0].endswith(".expmap.x") and j[2].endswith(".expmap.z") for j in joints)
+    raw = np.arange(2.0 * len(names)).reshape(2, -1)
+    np.testing.assert_array_equal(lay.parts_of(raw)[1, 0], raw[1, 7:10])
+    np.testing.assert_array_equal(lay.height_of(raw), raw[:, 3])
+    np.testing.assert_array_equal(
+        lay.assemble(raw[:, :3], raw[:, 3:4], raw[:, 4:7], raw[:, 7:]), raw
+    )
+    clip = next(iter(moda_csv.values()))
+    points = Representation().fit([clip]).layout_
+    assert points.parts == tuple(clip.names[1:]) and points.tilt_columns == slice(4, 4)
+    assert points.names[4:7] == [f"{clip.names[1]}.{a}" for a in "xyz"]
+
+
+def test_the_stepwise_inverse_is_the_inverse_frame_by_frame(bandai_rep, bandai_walk, moda_csv):
+    clip = next(iter(moda_csv.values()))
+    starts = [RootStart(0.4, 30.0, -20.0), RootStart(-1.0, 0.0, 5.0)]
+    for rep, m in ((bandai_rep, bandai_walk[7]), (Representation().fit([clip]), clip)):
+        rows = rep.transform(m)[:40]
+        steps = rep.stepwise()
+        # two trajectories at once: the same clip from two starts
+        track = steps.start(starts)
+        frames = []
+        for t in range(len(rows)):
+            pair = np.stack([rows[t], rows[t]])
+            poses, track = steps.step(pair, track, None if t else np.zeros(2, bool))
+            frames.append(poses)
+        for i, start in enumerate(starts):
+            back = rep.inverse_transform(rows, start=start)
+            if isinstance(back, PointMotion):
+                want = back.positions
+                assert frames[0].channels is None
+            else:
+                want = back.positions(True)
+                got = np.stack([f.channels[i] for f in frames])
+                np.testing.assert_allclose(got, back.values, atol=1e-6)
+            got = np.stack([f.positions[i] for f in frames])
+            np.testing.assert_allclose(got, want, atol=1e-6)
+            assert got.shape[1] == len(steps.point_names) == len(steps.point_parents)
+            root = np.stack([f.root_position[i] for f in frames])
+            np.testing.assert_allclose(root, want[:, steps.root_point], atol=1e-9)
+        assert steps.empty().positions.shape == (0, len(steps.point_names), 3)

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
+from affectmotion.apps.reproduce import pick_recorded
 from affectmotion.cli.main import main
 from affectmotion.mocap.bvh import read_bvh
 
@@ -57,3 +61,32 @@ def test_reproduce_refuses_bad_arguments(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit):
         main(["reproduce", "paper", "--out", str(tmp_path), "--seconds", "0"])
     assert "--seconds: must be a positive number" in capsys.readouterr().err
+
+
+def test_reproduce_refuses_a_corpus_too_small_for_the_validation(
+    data_root: Path, tmp_path: Path, capsys
+) -> None:
+    # three labelled Bandai walks: V.D needs 12 recorded clips (this once looped for ever)
+    root = tmp_path / "data"
+    d1 = root / "bandai" / "dataset-1" / "data"
+    d1.mkdir(parents=True)
+    (root / "bandai" / "dataset-2-walk" / "data").mkdir(parents=True)
+    for style in ("happy", "sad", "angry"):
+        name = f"dataset-1_walk_{style}_001.bvh"
+        (d1 / name).symlink_to(data_root / "bandai" / "dataset-1" / "data" / name)
+    args = ["reproduce", "paper", "--data", str(root), "--out", str(tmp_path / "out"), "--quiet"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "bandai-walk" in err and str(root) in err
+    assert "3 labelled clips" in err and "12 recorded clips" in err
+    assert not (tmp_path / "out" / "report.json").exists()
+
+
+def test_recorded_clips_are_picked_round_robin_over_their_zones() -> None:
+    clips = [SimpleNamespace(zone=z) for z in "AAAAABBBBC"]
+    picks = pick_recorded(clips, 6, np.random.default_rng(0))
+    assert len(set(picks)) == 6
+    assert Counter(clips[i].zone for i in picks) == {"A": 3, "B": 2, "C": 1}
+    assert pick_recorded(clips, 10, np.random.default_rng(1)) != []  # every clip: it stops
+    with pytest.raises(ValueError):
+        pick_recorded(clips, 11, np.random.default_rng(0))

@@ -18,20 +18,15 @@ from affectmotion.affect import ZONES, zone_centre
 from affectmotion.errors import ConfigError
 from affectmotion.generate import quality as Q
 from affectmotion.generate.export import generation_motions
-from affectmotion.generate.sampler import (
-    Sampler,
-    generate,
-    nearest_zone,
-    pick_seed,
-    reference_next,
-    seed_rows_from_motion,
-    stream_rngs,
-)
+from affectmotion.generate.sampler import Sampler, generate, stream_rngs
 from affectmotion.generate.schedule import constant, transition
+from affectmotion.generate.seeding import nearest_zone, pick_seed, seed_rows_from_motion
+from affectmotion.mocap import kinematics as K
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.model.backend import get_backend, torch_available
-from affectmotion.model.baselines import CRBM, CRBMConfig
-from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+from affectmotion.model.crbm import CRBM, CRBMConfig
+from affectmotion.model.fcrbm import FCRBM, FCRBMConfig, FCRBMKernel
+from affectmotion.model.gibbs import GibbsKernel
 
 
 def random_model(seed: int = 0, learn_R: bool = False, D: int = 12, H: int = 20, F: int = 16):
@@ -52,20 +47,41 @@ def inputs(m, B: int, seed: int = 1, same_context: bool = False):
     return past, np.broadcast_to(z, (B, 2)).copy()
 
 
+def plain_frames(m, past, z, rngs, n_gibbs: int, init_noise: float = 0.05) -> np.ndarray:
+    """The oracle: the paper's procedure written out over the model's own conditionals, with
+    each stream drawing its start noise (D) and then its uniforms (n_gibbs, H)."""
+    out = []
+    for i, g in enumerate(rngs):
+        c = m.condition(past[i : i + 1].reshape(1, -1), z[i : i + 1])
+        v = past[i : i + 1, -1] + np.float32(init_noise) * g.standard_normal(
+            m.n_visible, dtype=np.float32
+        )
+        u = g.random((n_gibbs, m.n_hidden), dtype=np.float32) if n_gibbs else None
+        for k in range(n_gibbs):
+            v = m.visible_mean((m.hidden_probs(v, c) > u[k]).astype(np.float32), c)
+        out.append(m.visible_mean(m.hidden_probs(v, c), c)[0])
+    return np.stack(out)
+
+
 @pytest.mark.parametrize("B", [1, 5])
 @pytest.mark.parametrize("same_context", [False, True])
-@pytest.mark.parametrize("method", ["auto", "factored"])
+@pytest.mark.parametrize("F", [16, 8])  # L D H <= (D + H) F: z-scaled products; else factors
 @pytest.mark.parametrize("learn_R", [False, True])
 def test_fast_kernel_equals_the_plain_loop_over_the_model_equations(
-    B: int, same_context: bool, method: str, learn_R: bool
+    B: int, same_context: bool, F: int, learn_R: bool
 ) -> None:
-    m = random_model(learn_R=learn_R)
+    m = random_model(learn_R=learn_R, F=F)
     past, z = inputs(m, B, same_context=same_context)
-    fast = Sampler(m, n_gibbs=7, method=method).step(past, z, stream_rngs(3, B))
-    plain = reference_next(m, past, z, stream_rngs(3, B), n_gibbs=7)
+    s = Sampler(m, n_gibbs=7)
+    assert isinstance(s.kernel, FCRBMKernel) and s.kernel.linear_ok == (F == 16)
+    fast = s.step(past, z, stream_rngs(3, B))
+    plain = plain_frames(m, past, z, stream_rngs(3, B), n_gibbs=7)
     assert fast.shape == (B, m.n_visible) and fast.dtype == np.float32
     assert np.abs(plain).max() > 0.1  # a non-trivial output
     np.testing.assert_allclose(fast, plain, rtol=1e-4, atol=1e-4)
+    slow = Sampler(m, n_gibbs=7, fast=False)
+    assert isinstance(slow.kernel, GibbsKernel)
+    np.testing.assert_allclose(slow.step(past, z, stream_rngs(3, B)), plain, rtol=1e-5, atol=1e-5)
 
 
 def test_one_stream_draws_exactly_what_the_models_predict_next_draws() -> None:
@@ -87,7 +103,7 @@ def test_every_step_samples_binary_hiddens_with_the_right_probabilities() -> Non
     d = Sampler(m, n_gibbs=0, init_noise=0.05).step(past, z, stream_rngs(1, 3))
     assert not np.allclose(a, b) and not np.allclose(c, d)
     np.testing.assert_allclose(
-        c, reference_next(m, past, z, stream_rngs(1, 3), 0, 0.5), rtol=1e-4, atol=1e-4
+        c, plain_frames(m, past, z, stream_rngs(1, 3), 0, 0.5), rtol=1e-4, atol=1e-4
     )
 
 
@@ -133,9 +149,9 @@ def test_generic_models_use_their_own_equations() -> None:
     past = np.random.default_rng(1).standard_normal((3, 2, 8)).astype(np.float32)
     z = np.full((3, 2), 2.0, np.float32)
     s = Sampler(crbm, n_gibbs=5)
-    assert type(s.kernel).__name__ == "_GenericKernel"
+    assert isinstance(s.kernel, GibbsKernel)
     a = s.step(past, z, stream_rngs(2, 3))
-    np.testing.assert_array_equal(a, reference_next(crbm, past, z, stream_rngs(2, 3), 5))
+    np.testing.assert_allclose(a, plain_frames(crbm, past, z, stream_rngs(2, 3), 5), atol=1e-6)
 
 
 @pytest.mark.skipif(not torch_available(), reason="PyTorch is not installed")
@@ -154,23 +170,28 @@ def test_stream_generators() -> None:
     assert a == b[:3] and len(set(b)) == 5
     c = [g.random() for g in stream_rngs(np.random.default_rng(7), 3)]
     assert c == a  # an int seed and default_rng(seed) are the same
-    with pytest.raises(ConfigError):
+    with pytest.raises(TypeError):
         stream_rngs("seed", 2)  # type: ignore[arg-type]
-    with pytest.raises(ConfigError):
+    with pytest.raises(TypeError):
         stream_rngs([np.random.default_rng(0)], 2)
+    with pytest.raises(ConfigError, match="seed"):
+        stream_rngs(-1, 2)  # a user's --seed
 
 
 def test_bad_arguments_are_refused() -> None:
     m = random_model()
     past, z = inputs(m, 2)
     with pytest.raises(ConfigError, match="Gibbs"):
-        Sampler(m, n_gibbs=-1)
-    with pytest.raises(ConfigError, match="past"):
+        Sampler(m, n_gibbs=-1)  # a user's --gibbs
+    # the rest are programming errors (a traceback, not a one-line user error)
+    with pytest.raises(ValueError, match="past"):
         Sampler(m).step(past[:, :2], z, stream_rngs(0, 2))
-    with pytest.raises(ConfigError, match="generators"):
+    with pytest.raises(ValueError, match="generators"):
         Sampler(m).step(past, z, stream_rngs(0, 1))
-    with pytest.raises(ConfigError, match="context"):
+    with pytest.raises(ValueError, match="context"):
         Sampler(m).step(past, np.ones((2, 3), np.float32), stream_rngs(0, 2))
+    with pytest.raises(TypeError, match="Gibbs-sampled"):
+        Sampler(object())  # type: ignore[arg-type]
 
 
 # -- seeding and batch generation with a real representation -------------------------------
@@ -219,6 +240,14 @@ def test_generate_from_a_seed_clip_starts_where_it_ends(ckpt, data_root: Path) -
 def test_generate_checks_its_arguments(ckpt) -> None:
     with pytest.raises(ConfigError, match="count"):
         generate(ckpt, constant(0, 0), 5, count=0)
+    # a sampler carries its own settings: giving others beside it is a programming error
+    s = Sampler.for_checkpoint(ckpt, n_gibbs=2)
+    for setting in ({"n_gibbs": 5}, {"guard": None}, {"init_noise": 0.1}):
+        with pytest.raises(TypeError, match=next(iter(setting))):
+            generate(ckpt, constant(0, 0), 5, sampler=s, **setting)
+    a = generate(ckpt, constant(0, 0), 5, rng=1, sampler=s)
+    b = generate(ckpt, constant(0, 0), 5, rng=1, n_gibbs=2)
+    np.testing.assert_array_equal(a.rows, b.rows)
     with pytest.raises(ConfigError, match="2 values"):
         generate(ckpt, np.zeros((5, 3)), 5)
     with pytest.raises(ConfigError, match="dominance"):
@@ -325,10 +354,10 @@ def test_transitions_are_smooth_and_reach_the_new_speed(quality_model, reference
         tgt = generate(trained, constant(*end), 600, count=4, rng=2)
     assert np.all(np.isfinite(gen.rows)) and np.all(np.isfinite(tgt.rows))
     m = generation_motions(trained, gen)[0]
-    change = Q.frame_change(m)[hold - 1 : hold + ramp]
+    change = K.frame_change(m)[hold - 1 : hold + ramp]
     assert change.max() <= reference.max_change
     lo, hi = Q.speed_band(generation_motions(trained, tgt), skip=90)  # the new state's pace
-    speed = Q.walking_speed(m)
+    speed = K.walking_speed(m)
     first = hold + ramp
     reached = [
         t for t in range(first, first + 60) if lo <= speed[t : t + 30].mean() <= hi

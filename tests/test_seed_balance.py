@@ -18,7 +18,7 @@ from affectmotion.mocap.bvh import read_bvh
 from affectmotion.mocap.resample import resample
 from affectmotion.model.checkpoint import load_checkpoint
 from affectmotion.pretrained import model_path
-from affectmotion.training.dataset import prepare_data, seed_candidates
+from affectmotion.training import DataConfig, prepare_data, seed_candidates
 
 
 @pytest.fixture(scope="module")
@@ -46,9 +46,9 @@ def tried_sources(ck, zone: str) -> list[str]:
 
 def test_each_recording_set_seeds_a_zone_equally(nvla_clips) -> None:
     prep = prepare_data(nvla_clips, ContextCoding(("valence", "arousal")), 6, holdout=["none"])
-    plain = seed_candidates(prep.train, nvla_clips, {"seeds_per_zone": 8})["NVLA"]
+    plain = seed_candidates(prep.train, nvla_clips, DataConfig(seeds_per_zone=8))["NVLA"]
     balanced = seed_candidates(
-        prep.train, nvla_clips, {"seeds_per_zone": 8, "seed_balance": "dataset"}
+        prep.train, nvla_clips, DataConfig(seeds_per_zone=8, seed_balance="dataset")
     )["NVLA"]
     assert Counter(map(dataset_of, plain.sources)) == {"dataset-1": 2, "dataset-2": 6}
     assert Counter(map(dataset_of, balanced.sources)) == {"dataset-1": 4, "dataset-2": 4}
@@ -60,7 +60,9 @@ def test_each_recording_set_seeds_a_zone_equally(nvla_clips) -> None:
         rows = prep.representation.transform(clip.motion)[int(start) : int(start) + 6]
         np.testing.assert_allclose(window, rows, atol=1e-6)
     # a label no clip carries is one set: the plain choice
-    one = seed_candidates(prep.train, nvla_clips, {"seeds_per_zone": 8, "seed_balance": "actor"})
+    one = seed_candidates(
+        prep.train, nvla_clips, DataConfig(seeds_per_zone=8, seed_balance="actor")
+    )
     assert one["NVLA"].sources == plain.sources
 
 
@@ -86,9 +88,7 @@ def test_train_seed_balance_shares_windows_among_a_manifest_column(
     lines = ["path,valence,arousal,actor"]
     for c in nvla_clips:
         lines.append(f"{c.motion.source},0,-1,{'ann' if c.name.startswith('dataset-1') else 'bo'}")
-    ck = load_checkpoint(
-        train_tiny_from_manifest(lines, data_root, tmp_path, "--seed-balance", "actor")
-    )
+    ck = load_checkpoint(train_tiny_from_manifest(lines, data_root, tmp_path, seed_balance="actor"))
     assert ck.config["data"]["seed_balance"] == "actor"
     # small.toml: 4 windows per zone, 2 from ann's 2 takes and 2 from bo's 6
     assert Counter(map(dataset_of, tried_sources(ck, "NVLA"))) == {"dataset-1": 2, "dataset-2": 2}

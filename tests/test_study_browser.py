@@ -10,21 +10,12 @@ from urllib.parse import parse_qs, urlparse
 import pytest
 from playwright.sync_api import sync_playwright
 
+from _browser import launch_chromium
 from affectmotion.apps.study.manifest import load_manifest
 from affectmotion.apps.study.storage import hash_token
 from affectmotion.cli.main import main
-from test_study_helpers import ServerProcess, db_rows, ratings_of
+from test_study_helpers import ServerProcess, db_rows, prepare_argv, ratings_of
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 PLAYS_SQL = (
     "SELECT r.plays FROM ratings r JOIN participants p ON p.id = r.participant_id "
     "WHERE p.token_hash = ? ORDER BY r.position"
@@ -63,22 +54,7 @@ def prepare_real_study(tmp_path, data_root):
     labels = tmp_path / "labels.csv"
     labels.write_text(f"path,valence,arousal,source_kind\n{generated},0.5,0.5,generated\n")
     study = tmp_path / "study"
-    argv = [
-        "study",
-        "prepare",
-        "--clips",
-        *map(str, clips),
-        str(generated),
-        "--labels",
-        str(labels),
-        "--out",
-        str(study),
-        "--max-seconds",
-        "1",
-        "--seed",
-        "9",
-    ]
-    assert main(argv) == 0
+    assert main(prepare_argv([*clips, generated], labels, study, "1", 9)) == 0
     return study, load_manifest(study)
 
 
@@ -90,7 +66,7 @@ def test_scripted_participant_completes_the_questionnaire(tmp_path, data_root) -
     clicked: list[tuple[str, float, float]] = []
     try:
         with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            browser = launch_chromium(pw)
             ctx = browser.new_context(viewport={"width": 1280, "height": 900})
             page = ctx.new_page()
             page.goto(srv.url + "/")

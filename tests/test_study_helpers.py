@@ -192,3 +192,11 @@ def ratings_of(db: Path, token: str) -> list[tuple[str, int, float, float]]:
 
 def count_ratings(db: Path) -> int:
     return db_rows(db, "SELECT COUNT(*) FROM ratings")[0][0]
+
+
+def prepare_argv(
+    clips: list[Path], labels: Path, out: Path, max_seconds: str, seed: int
+) -> list[str]:
+    """``affectmotion study prepare`` of ``clips`` with a label CSV, cut to ``max_seconds``."""
+    argv = ["study", "prepare", "--clips", *map(str, clips), "--labels", str(labels)]
+    return [*argv, "--out", str(out), "--max-seconds", max_seconds, "--seed", str(seed)]

@@ -33,6 +33,10 @@ def test_label_csv_paths_kinds_and_errors(tmp_path) -> None:
     assert got[(tmp_path / "b.csv").resolve()].source_kind == "recorded"
     c = got[(tmp_path / "c.bvh").resolve()]
     assert (c.valence, c.arousal, c.source_kind) == (None, None, None)
+    # the shared label reader: a zone stands for its centre; comment lines are skipped
+    f.write_text("# study clips\npath,valence,arousal,zone\nd.bvh,,,LVHA\n")
+    d = read_label_csv(f)[(tmp_path / "d.bvh").resolve()]
+    assert (d.valence, d.arousal, d.extra) == (-1.0, 1.0, {})
     bad = {
         "path,valence\nx.bvh,1\n": "header",
         "path,valence,arousal\nx.bvh,high,0\n": r"bad\.csv:2: valence 'high'",

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 from affectmotion.apps.render import render_file
+from affectmotion.apps.study.labels import ClipLabel
 from affectmotion.apps.study.manifest import load_manifest
-from affectmotion.apps.study.prepare import collect_clip_paths, neutral_ids
+from affectmotion.apps.study.prepare import collect_clip_paths, neutral_ids, study_clip_paths
 from affectmotion.cli.main import main
 from affectmotion.errors import ConfigError, DataNotFoundError
 from affectmotion.mocap.bvh import read_bvh, write_bvh
+from test_study_helpers import prepare_argv
 
 
 def test_neutral_ids_are_distinct_random_and_reproducible() -> None:
@@ -44,6 +46,16 @@ def test_collect_clip_paths(tmp_path, data_root) -> None:
         collect_clip_paths([tmp_path / "missing"])
 
 
+def test_study_clip_paths_from_specs_or_the_label_csv(tmp_path, data_root) -> None:
+    pos = data_root / "moda" / "positions"
+    label_csv = pos / "tpose.csv"  # stands for the label CSV: never a clip of its own study
+    assert len(study_clip_paths([pos], None, label_csv)) == 9
+    labels = {tmp_path / "b.bvh": ClipLabel(0.0, 0.0), tmp_path / "a.bvh": ClipLabel(1.0, 1.0)}
+    assert study_clip_paths([], labels) == [tmp_path / "a.bvh", tmp_path / "b.bvh"]
+    with pytest.raises(ConfigError, match="--clips"):
+        study_clip_paths([], None)
+
+
 def test_prepare_renders_real_clips_under_neutral_names(tmp_path, data_root, capsys) -> None:
     d1 = data_root / "bandai" / "dataset-1" / "data"
     happy = d1 / "dataset-1_walk_happy_001.bvh"
@@ -59,21 +71,7 @@ def test_prepare_renders_real_clips_under_neutral_names(tmp_path, data_root, cap
     lst = tmp_path / "clips.txt"
     lst.write_text("\n".join(str(p) for p in (happy, sad, moda)) + "\n")
     study = tmp_path / "study"
-    argv = [
-        "study",
-        "prepare",
-        "--clips",
-        str(lst),
-        str(generated),
-        "--labels",
-        str(labels),
-        "--out",
-        str(study),
-        "--max-seconds",
-        "1.5",
-        "--seed",
-        "3",
-    ]
+    argv = prepare_argv([lst, generated], labels, study, "1.5", 3)
     assert main(argv) == 0
     assert "prepared 4 clips (3 recorded, 1 generated)" in capsys.readouterr().out
 

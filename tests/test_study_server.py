@@ -21,6 +21,8 @@ from test_study_helpers import (
     request,
 )
 
+STATIC = Path(__file__).parents[1] / "src" / "affectmotion" / "apps" / "study" / "static"
+
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
@@ -63,7 +65,9 @@ def test_pages_static_and_media_are_served(server) -> None:
         assert (
             status == 200
             and body
-            == (Path(__file__).parents[1] / "src/affectmotion/study/static" / name).read_bytes()
+            == (
+                Path(__file__).parents[1] / "src/affectmotion/apps/study/static" / name
+            ).read_bytes()
         )
     clip = server.manifest.clips[0]
     status, body, headers = request(server.url + f"/media/{clip.video}")

@@ -3,22 +3,25 @@ tempo labels of real clips, and a tempo model trained, generated and driven end 
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from _generate_helpers import walk_clips, walk_paths
+from _generate_helpers import walk_clips, walk_paths, walks_manifest
 from affectmotion.affect import AffectTable, ContextCoding
 from affectmotion.cli.main import main
-from affectmotion.corpus.annotation import read_annotation
 from affectmotion.corpus.tempo import TEMPO, TempoScale, add_tempo, clip_speed, tempo_table
 from affectmotion.errors import ConfigError
 from affectmotion.generate import Agent, constant, generate, transition
 from affectmotion.model.checkpoint import load_checkpoint
+from affectmotion.training import load_config, resume, train, train_without_zone
+
+#: a tempo model's settings: valence, arousal and the walking speed, and the constant unit
+TEMPO_MODEL = {
+    ("data", "context"): ["valence", "arousal", TEMPO],
+    ("model", "context_constant"): True,
+}
 
 GRID = np.array([[0.0, 1.0, 3.0], [1.0, 2.0, 4.0], [2.0, 3.5, 6.0]])  # rows valence -1, 0, 1
 
@@ -114,30 +117,16 @@ def test_a_clip_too_short_for_a_speed_is_named(data_root: Path) -> None:
         clip_speed(clip)
 
 
-def _manifest(data_root: Path, folder: Path) -> Path:
-    table = read_annotation()
-    lines = ["path,valence,arousal"]
-    for p in walk_paths(data_root):
-        v, a = table[p.stem.split("_")[2]]
-        lines.append(f"{p},{v},{a}")
-    manifest = folder / "walks.csv"
-    manifest.write_text("\n".join(lines) + "\n")
-    return manifest
-
-
 @pytest.fixture(scope="module")
 def tempo_model(data_root: Path, tmp_path_factory) -> Path:
-    """A tiny tempo model trained by ``affectmotion train --context valence arousal tempo``."""
+    """A tiny tempo model (the paper's settings otherwise) with the context valence, arousal,
+    tempo and the constant unit."""
     tmp = tmp_path_factory.mktemp("tempo")
-    manifest = _manifest(data_root, tmp)
     out = tmp / "tempo.npz"
-    cmd = [sys.executable, "-m", "affectmotion.cli", "train", "--corpus", str(manifest),
-           "--out", str(out), "--hidden", "24", "--factors", "16", "--epochs", "4",
-           "--holdout", "none", "--eval-every", "0", "--context", "valence", "arousal", TEMPO,
-           "--context-constant", "--quiet"]  # fmt: skip
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-    assert res.returncode == 0, res.stderr
+    sizes = {("model", "n_hidden"): 24, ("model", "n_factors"): 16, ("train", "epochs"): 4}
+    more = {("data", "holdout"): ["none"], ("train", "eval_every"): 0}
+    config = load_config("paper").with_overrides(sizes | more | TEMPO_MODEL)
+    train(str(walks_manifest(data_root, tmp)), config, out=out)
     return out
 
 
@@ -274,13 +263,14 @@ def test_the_shipped_tempo_model_walks_faster_with_arousal_and_with_tempo(valenc
 
 
 def test_a_tempo_run_resumes_to_the_weights_of_one_longer_run(data_root: Path, tmp_path) -> None:
-    manifest = _manifest(data_root, tmp_path)
-    common = ["train", "--corpus", str(manifest), "--config", "small", "--quiet", "--seed", "2"]
-    common += ["--hidden", "12", "--factors", "6", "--context", "valence", "arousal", TEMPO]
+    manifest = str(walks_manifest(data_root, tmp_path))
+    sizes = {("model", "n_hidden"): 12, ("model", "n_factors"): 6}
+    context = {("data", "context"): ["valence", "arousal", TEMPO]}
+    config = load_config("small").with_overrides(sizes | context)
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
-    assert main([*common, "--out", str(a), "--epochs", "2"]) == 0
-    assert main(["train", "--out", str(a), "--resume", "--epochs", "3", "--quiet"]) == 0
-    assert main([*common, "--out", str(b), "--epochs", "3"]) == 0
+    train(manifest, config.with_overrides({("train", "epochs"): 2}), seed=2, out=a)
+    resume(a, overrides={("train", "epochs"): 3})
+    train(manifest, config.with_overrides({("train", "epochs"): 3}), seed=2, out=b)
     ca, cb = load_checkpoint(a), load_checkpoint(b)
     for k, w in cb.model.to_arrays().items():
         np.testing.assert_array_equal(ca.model.params[k], w, err_msg=k)
@@ -291,7 +281,6 @@ def test_a_zone_held_out_of_a_tempo_model_leaves_no_tempo_behind(
     tempo_model: Path, data_root: Path
 ) -> None:
     from affectmotion.corpus.tempo import label_like
-    from affectmotion.evaluate.generation import train_without_zone
 
     ck = load_checkpoint(tempo_model)
     clips = walk_clips(data_root)

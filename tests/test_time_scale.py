@@ -1,24 +1,21 @@
 """Time-scaled training copies (beyond the paper): real walks played faster and slower, and a
-tempo model trained on them with ``affectmotion train --time-scale``."""
+tempo model trained on them (``[data] time_scales``, ``affectmotion train --time-scale``)."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from _generate_helpers import walk_clips
-from affectmotion.cli.main import main
+from _generate_helpers import walk_clips, walks_manifest
 from affectmotion.corpus import time_scaled
 from affectmotion.corpus.tempo import TEMPO, add_tempo, clip_speed, tempo_table
 from affectmotion.errors import ConfigError
 from affectmotion.generate import constant, generate
 from affectmotion.model.checkpoint import load_checkpoint
-from test_tempo import _manifest
+from affectmotion.training import load_config, resume, train, train_without_zone
+from test_tempo import TEMPO_MODEL
 
 
 def test_a_copy_walks_the_same_path_at_rate_times_the_pace(data_root: Path) -> None:
@@ -55,14 +52,11 @@ def scaled_model(data_root: Path, tmp_path_factory) -> Path:
     """A tiny tempo model trained with ``--time-scale 0.8 1.2`` and the 002 takes held out."""
     tmp = tmp_path_factory.mktemp("scaled")
     out = tmp / "scaled.npz"
-    cmd = [sys.executable, "-m", "affectmotion.cli", "train", "--corpus",
-           str(_manifest(data_root, tmp)), "--out", str(out), "--hidden", "16", "--factors", "8",
-           "--epochs", "2", "--holdout", "*_002", "--eval-every", "0", "--context", "valence",
-           "arousal", TEMPO, "--context-constant", "--time-scale", "0.8", "1.2",
-           "--quiet"]  # fmt: skip
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-    assert res.returncode == 0, res.stderr
+    sizes = {("model", "n_hidden"): 16, ("model", "n_factors"): 8, ("train", "epochs"): 2}
+    more = {("data", "holdout"): ["*_002"], ("train", "eval_every"): 0}
+    more |= {("data", "time_scales"): [0.8, 1.2]}
+    config = load_config("paper").with_overrides(sizes | more | TEMPO_MODEL)
+    train(str(walks_manifest(data_root, tmp)), config, out=out)
     return out
 
 
@@ -90,13 +84,13 @@ def test_the_copies_train_on_the_takes_scale_and_stay_with_their_takes(
 
 
 def test_a_time_scaled_run_resumes_on_the_same_copies(data_root: Path, tmp_path: Path) -> None:
-    manifest = _manifest(data_root, tmp_path)
-    common = ["train", "--corpus", str(manifest), "--config", "small", "--quiet", "--seed", "1"]
-    common += ["--hidden", "8", "--factors", "4", "--time-scale", "1.3"]
+    manifest = str(walks_manifest(data_root, tmp_path))
+    sizes = {("model", "n_hidden"): 8, ("model", "n_factors"): 4}
+    config = load_config("small").with_overrides(sizes | {("data", "time_scales"): [1.3]})
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
-    assert main([*common, "--out", str(a), "--epochs", "1"]) == 0
-    assert main(["train", "--out", str(a), "--resume", "--epochs", "2", "--quiet"]) == 0
-    assert main([*common, "--out", str(b), "--epochs", "2"]) == 0
+    train(manifest, config.with_overrides({("train", "epochs"): 1}), seed=1, out=a)
+    resume(a, overrides={("train", "epochs"): 2})
+    train(manifest, config.with_overrides({("train", "epochs"): 2}), seed=1, out=b)
     ca, cb = load_checkpoint(a), load_checkpoint(b)
     assert any(n.endswith("@x1.3") for n in ca.meta["train_clips"])
     for k, w in cb.model.to_arrays().items():
@@ -105,7 +99,6 @@ def test_a_time_scaled_run_resumes_on_the_same_copies(data_root: Path, tmp_path:
 
 def test_a_zone_held_out_is_retrained_with_the_copies(scaled_model: Path, data_root: Path) -> None:
     from affectmotion.corpus.tempo import label_like
-    from affectmotion.evaluate.generation import train_without_zone
 
     ck = load_checkpoint(scaled_model)
     clips = walk_clips(data_root)

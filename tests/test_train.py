@@ -1,5 +1,6 @@
 """The trainer: minibatches, schedules, logs, checkpoints, divergence guard, kill-and-resume,
-and training on real Bandai walks against the repeat-last-frame baseline; the train CLI."""
+and training on real Bandai walks against the repeat-last-frame baseline; the config files;
+the train CLI end to end."""
 
 from __future__ import annotations
 
@@ -18,12 +19,16 @@ from affectmotion.errors import ConfigError
 from affectmotion.model.baselines import LinearAR
 from affectmotion.model.checkpoint import load_checkpoint
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-from affectmotion.training.trainer import (
+from affectmotion.training import (
     TrainConfig,
     Trainer,
     TrainingDivergedError,
     TrainingSet,
     load_config,
+    resume,
+    train,
+)
+from affectmotion.training.trainer import (
     one_step_error,
     repeat_last_error,
     training_context,
@@ -178,8 +183,8 @@ def test_momentum_schedule_and_config_files() -> None:
     assert (cfg.lr, cfg.lr_autoregressive, cfg.weight_decay) == (1e-2, 1e-3, 2e-4)
     assert (cfg.batch_size, cfg.past_noise_std) == (100, 1.0)
     paper = load_config("paper").model
-    assert (paper["n_hidden"], paper["n_factors"], paper["order"]) == (400, 300, 6)
-    assert load_config("small").model["n_hidden"] < 100
+    assert (paper.n_hidden, paper.n_factors, paper.order) == (400, 300, 6)
+    assert load_config("small").model.n_hidden < 100
 
 
 def test_config_errors_name_the_file(tmp_path: Path) -> None:
@@ -196,36 +201,31 @@ def test_config_errors_name_the_file(tmp_path: Path) -> None:
         bad.write_text(f"[data]\nvet_seconds = {value}\n")
         with pytest.raises(ConfigError, match=r"bad\.toml.*vet_seconds"):
             load_config(bad)
-    assert load_config("paper").data["vet_seconds"] == 10.0
+    assert load_config("paper").data.vet_seconds == 10.0
     bad.write_text("[data]\nseed_balance = 3\n")
     with pytest.raises(ConfigError, match=r"bad\.toml.*seed_balance"):
         load_config(bad)
-    assert load_config("paper").data["seed_balance"] == "dataset"
+    assert load_config("paper").data.seed_balance == "dataset"
 
 
 # -- logs, checkpoints, the divergence guard ---------------------------------------------------
-def test_log_lines_and_atomic_checkpoints(walks: dict, tmp_path: Path) -> None:
+def test_log_lines_and_atomic_checkpoints(walks: dict, tmp_path: Path, monkeypatch) -> None:
     tr, ho = walks["train"], walks["heldout"]
     model = FCRBM.init(FCRBMConfig(tr.n_visible, 2, 16, 12, 6), np.random.default_rng(0))
     cfg = TrainConfig(epochs=3, checkpoint_every=2, eval_every=1, eval_gibbs=2, eval_max_frames=100)
     out, log = tmp_path / "m.npz", tmp_path / "m.log.jsonl"
     saved_epochs = []
+    batch = tr.batch
 
-    def spy(t: Trainer) -> None:
+    def spy(idx: np.ndarray) -> tuple:  # before every minibatch: what is on disk now?
         if out.exists():
             saved_epochs.append(load_checkpoint(out).train_state.epoch)
+        return batch(idx)
 
-    Trainer(
-        model,
-        tr,
-        cfg,
-        np.random.default_rng(1),
-        heldout=ho,
-        checkpoint_path=out,
-        log_path=log,
-        progress=False,
-        on_batch=spy,
-    ).run()
+    monkeypatch.setattr(tr, "batch", spy)
+
+    files = {"checkpoint_path": out, "log_path": log}
+    Trainer(model, tr, cfg, np.random.default_rng(1), heldout=ho, progress=False, **files).run()
     lines = [json.loads(x) for x in log.read_text().splitlines()]
     assert [x["epoch"] for x in lines] == [1, 2, 3]
     for x in lines:
@@ -254,16 +254,9 @@ def test_divergence_guard_stops_and_keeps_the_last_good_state(tmp_path: Path) ->
         checkpoint_every=0,
     )
     out, log = tmp_path / "m.npz", tmp_path / "log.jsonl"
+    files = {"checkpoint_path": out, "log_path": log}
     with pytest.raises(TrainingDivergedError, match="diverged in epoch") as info:
-        Trainer(
-            model,
-            data,
-            cfg,
-            np.random.default_rng(0),
-            checkpoint_path=out,
-            log_path=log,
-            progress=False,
-        ).run()
+        Trainer(model, data, cfg, np.random.default_rng(0), progress=False, **files).run()
     err = info.value
     assert 1 <= err.epoch < 50 and str(out) in str(err)
     ck = load_checkpoint(out)
@@ -279,23 +272,27 @@ KILL_SCRIPT = textwrap.dedent(
     import numpy as np
     from affectmotion.model.checkpoint import load_checkpoint
     from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-    from affectmotion.training.trainer import TrainConfig, Trainer, TrainingSet
+    from affectmotion.training import TrainConfig, Trainer, TrainingSet
 
-    rows_path, out, every, kill_at = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+    rows_path, out, mid, kill_at = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
     f = np.load(rows_path)
     clips = [(f[f"rows{i}"], f[f"ctx{i}"]) for i in range(int(f["n"]))]
     data = TrainingSet.from_clips(clips, order=6, zones=[str(z) for z in f["zones"]])
-    cfg = TrainConfig(epochs=4, momentum_epochs=1, checkpoint_every=1,
-                      checkpoint_every_batches=every, eval_every=0, cd_steps=2)
+    cfg = TrainConfig(epochs=4, momentum_epochs=1, checkpoint_every=1, eval_every=0, cd_steps=2)
     if kill_at > 0:
         rng = np.random.default_rng(42)
         model = FCRBM.init(FCRBMConfig(data.n_visible, 2, 24, 16, 6), rng)
-        done = [0]
-        def hook(t):
+        trainer = Trainer(model, data, cfg, rng, checkpoint_path=out, progress=False)
+        batch, done = data.batch, [0]
+        def killing(idx):  # before minibatch kill_at: (a mid-epoch save, then) SIGKILL
             done[0] += 1
             if done[0] == kill_at:
+                if mid:
+                    trainer.save()
                 os.kill(os.getpid(), signal.SIGKILL)
-        Trainer(model, data, cfg, rng, checkpoint_path=out, progress=False, on_batch=hook).run()
+            return batch(idx)
+        data.batch = killing
+        trainer.run()
     else:
         ck = load_checkpoint(out)
         st = ck.train_state
@@ -306,8 +303,10 @@ KILL_SCRIPT = textwrap.dedent(
 )
 
 
-@pytest.mark.parametrize("every", [0, 4])
-def test_killed_run_resumes_to_identical_weights(walks: dict, tmp_path: Path, every: int) -> None:
+@pytest.mark.parametrize("mid", [0, 1])
+def test_killed_run_resumes_to_identical_weights(walks: dict, tmp_path: Path, mid: int) -> None:
+    """Killed in the middle of epoch 2, after the checkpoint of epoch 1 (or, ``mid``, after a
+    save there), the run resumes from the file and ends with the uninterrupted run's weights."""
     tr = walks["train"]
     n = len(tr.names)
     rows = {f"rows{i}": tr.clip_rows(i) for i in range(n)}
@@ -318,11 +317,11 @@ def test_killed_run_resumes_to_identical_weights(walks: dict, tmp_path: Path, ev
     out = tmp_path / "killed.npz"
     batches = -(-tr.n_frames // 100)
     kill_at = batches + batches // 2 + 1  # in the middle of epoch 2
-    args = [sys.executable, str(script), str(tmp_path / "rows.npz"), str(out), str(every)]
+    args = [sys.executable, str(script), str(tmp_path / "rows.npz"), str(out), str(mid)]
     killed = subprocess.run([*args, str(kill_at)], capture_output=True, text=True)
     assert killed.returncode == -signal.SIGKILL, killed.stderr
     st = load_checkpoint(out).train_state
-    if every:
+    if mid:
         assert st.epoch == 1 and st.batch > 0 and st.order is not None  # a mid-epoch state
     else:
         assert (st.epoch, st.batch) == (1, 0)
@@ -414,14 +413,21 @@ def test_cli_train_then_resume_equals_one_longer_run(
     assert "held-out one-step error" in capsys.readouterr().out
 
 
-def test_cli_context_constant_trains_and_generates(manifest: Path, tmp_path: Path) -> None:
+def small(**overrides: object):
+    """The small config at 8 hidden units and 4 factors, with ``{section__key: value}``."""
+    sizes = {("model", "n_hidden"): 8, ("model", "n_factors"): 4}
+    more = {tuple(k.split("__")): v for k, v in overrides.items()}
+    return load_config("small").with_overrides(sizes | more)
+
+
+def test_a_context_constant_model_trains_generates_and_resumes(
+    manifest: Path, tmp_path: Path
+) -> None:
     from affectmotion.generate.agent import Agent
 
     out = tmp_path / "cc.npz"
-    args = ["train", "--corpus", str(manifest), "--config", "small", "--quiet", "--out", str(out)]
-    args += ["--hidden", "8", "--factors", "4", "--epochs", "2", "--context-constant"]
-    assert main([*args, "--context-noise", "0.3"]) == 0
-    ck = load_checkpoint(out)
+    config = small(train__epochs=2, model__context_constant=True, train__context_noise_std=0.3)
+    ck = train(str(manifest), config, out=out)
     assert ck.context.constant and ck.model.config.n_context == 3
     assert ck.model.params["Wy"].shape[0] == 3  # one more gate row: the gates' constant part
     assert ck.config["model"]["context_constant"] is True
@@ -429,20 +435,18 @@ def test_cli_context_constant_trains_and_generates(manifest: Path, tmp_path: Pat
     agent = Agent(ck, rng=1)
     poses = [agent.step(-1.0, 0.5) for _ in range(8)]
     assert all(np.isfinite(p.rotations).all() for p in poses)
-    assert main(["train", "--out", str(out), "--resume", "--epochs", "3", "--quiet"]) == 0
-    assert load_checkpoint(out).context.constant
+    again = resume(out, overrides={("train", "epochs"): 3})
+    assert again.context.constant and load_checkpoint(out).train_state.epoch == 3
 
 
-def test_cli_phases_train_on_every_phase_and_resume(data_root: Path, tmp_path: Path) -> None:
+def test_phases_train_on_every_phase_and_resume(data_root: Path, tmp_path: Path) -> None:
     out = tmp_path / "moda.npz"
-    common = ["train", "--out", str(out), "--quiet", "--data", str(data_root)]
-    small = ["--config", "small", "--hidden", "8", "--factors", "4", "--holdout", "none"]
-    args = [*common, "--corpus", "moda-positions", *small, "--phases", "--epochs", "1"]
-    assert main(args) == 0
+    config = small(data__holdout=["none"], data__phases=True, train__epochs=1)
+    train("moda-positions", config, data_root=data_root, out=out)
     ck = load_checkpoint(out)
     assert len(ck.meta["train_clips"]) == 36  # 9 takes at 120 fps, 4 phases each at 30
     assert ck.config["data"]["phases"] is True and ck.representation.fps_ == 30.0
-    assert main([*common, "--resume", "--epochs", "2"]) == 0  # resume reloads the same clips
+    resume(out, overrides={("train", "epochs"): 2}, data_root=data_root)  # the same clips again
     assert len(load_checkpoint(out).history) == 2
 
 

@@ -1,5 +1,5 @@
 """Seed vetting on the shipped tempo model and real Bandai takes: the window it freezes from is
-dropped, a window it walks on from is kept, and ``affectmotion train`` / ``vet-seeds`` record it.
+dropped, a window it walks on from is kept, and ``training.train`` / ``vet-seeds`` record it.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from affectmotion.mocap.bvh import read_bvh
 from affectmotion.mocap.resample import resample
 from affectmotion.model.checkpoint import SeedSet, load_checkpoint
 from affectmotion.pretrained import model_path
-from affectmotion.training.vetting import probe_states, recorded_reference, vet_seeds
+from affectmotion.training.seeds import probe_states, recorded_reference, vet_seeds
 
 CORNER = (1.5, -1.5)  # high valence, low arousal: no recorded take is near it
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from affectmotion.apps.web.threads import blas_threads, limit_blas_threads, loaded_openblas
+from affectmotion.cli.common import checkpoint_path
 from affectmotion.cli.main import main
-from affectmotion.cli.serve import model_path
 from affectmotion.errors import AffectMotionError
 
 
@@ -46,7 +46,7 @@ def test_default_model_is_the_pretrained_one_or_a_clear_error() -> None:
     from affectmotion.pretrained import DEFAULT, MODELS
 
     try:
-        path = model_path(None)
+        path = checkpoint_path(None)
     except AffectMotionError as exc:  # not shipped in this installation
         assert "--model" in str(exc) and MODELS[DEFAULT] in str(exc)
     else:

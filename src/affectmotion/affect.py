@@ -244,18 +244,33 @@ LEVEL_CODES = {-1: "L", 0: "N", 1: "H"}
 ZONES = [f"{v}V{a}A" for v in "HNL" for a in "HNL"]
 
 
+#: a value above this is high, below minus this low, else neutral (the thirds of [-1, 1])
+LEVEL_THRESHOLD = 1.0 / 3.0
+
+
 def level_of(value: float) -> int:
     """Affect level of a value in [-1, 1]: -1 below -1/3, +1 above 1/3, else 0."""
-    if value > 1.0 / 3.0:
+    if value > LEVEL_THRESHOLD:
         return 1
-    if value < -1.0 / 3.0:
+    if value < -LEVEL_THRESHOLD:
         return -1
     return 0
 
 
+def levels_of(values: np.ndarray | Sequence[float] | float) -> np.ndarray:
+    """:func:`level_of` of every element: an int64 array of -1 / 0 / +1 of the same shape."""
+    v = np.asarray(values, dtype=np.float64)
+    return np.where(v > LEVEL_THRESHOLD, 1, np.where(v < -LEVEL_THRESHOLD, -1, 0)).astype(np.int64)
+
+
+def zone_code(valence_level: int, arousal_level: int) -> str:
+    """The zone code of a pair of levels, e.g. ``zone_code(1, -1) == 'HVLA'``."""
+    return f"{LEVEL_CODES[int(valence_level)]}V{LEVEL_CODES[int(arousal_level)]}A"
+
+
 def zone_of(valence: float, arousal: float) -> str:
     """The zone code of a valence/arousal pair, e.g. ``zone_of(1, -1) == 'HVLA'``."""
-    return f"{LEVEL_CODES[level_of(valence)]}V{LEVEL_CODES[level_of(arousal)]}A"
+    return zone_code(level_of(valence), level_of(arousal))
 
 
 def zone_centre(zone: str) -> tuple[float, float]:
@@ -270,3 +285,7 @@ def zone_centre(zone: str) -> tuple[float, float]:
 
 #: the paper's Fig. 5 transitions (source zone, target zone)
 PAPER_TRANSITIONS = [("HVHA", "HVLA"), ("HVHA", "LVHA"), ("HVNA", "LVNA"), ("NVHA", "NVLA")]
+#: the transitions ``affectmotion evaluate`` scores (source zone, target zone), not the paper's
+#: Fig. 5 set: both dimensions at once along the diagonal in each direction, then valence alone
+#: and arousal alone, each from low to high, so every step response has a dimension that moves
+EVALUATION_TRANSITIONS = [("LVLA", "HVHA"), ("HVHA", "LVLA"), ("LVNA", "HVNA"), ("NVLA", "NVHA")]

@@ -18,8 +18,6 @@ from affectmotion.generate import constant, generate, generation_motions, transi
 from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
 from affectmotion.pretrained import resolve_model
 
-# The transitions of the paper's Fig. 5 (from zone, to zone).
-
 
 @dataclass
 class DemoResult:

@@ -13,25 +13,34 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
 from affectmotion.affect import PAPER_TRANSITIONS, zone_centre
 from affectmotion.apps.render import RenderClip, render_clips, render_strip
+from affectmotion.apps.reproduce_report import report_markdown
 from affectmotion.apps.study import stats
 from affectmotion.atomic import atomic_write_text
 from affectmotion.corpus import Clip, load_corpus
 from affectmotion.errors import ConfigError
+from affectmotion.evaluate.body import DEFAULT_FPS
 from affectmotion.evaluate.features import FEATURE_NAMES
-from affectmotion.evaluate.protocol import DEFAULT_FPS, build_reference, featurise
 from affectmotion.evaluate.recogniser import AffectRecogniser
+from affectmotion.evaluate.scoring import build_reference
+from affectmotion.evaluate.table import featurise
 from affectmotion.generate import constant, generate, generation_motions, transition, write_motion
-from affectmotion.generate.quality import per_second_variance, walking_speed
-from affectmotion.model.checkpoint import load_checkpoint
+from affectmotion.generate.quality import per_second_variance
+from affectmotion.generate.schedule import Schedule
+from affectmotion.mocap.kinematics import walking_speed
+from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
 from affectmotion.pretrained import LONG_TRAINED, resolve_model
 
 N_RATERS = 5
+#: V.D's study: 10 generated and 12 recorded clips, as the paper's
+N_GENERATED, N_RECORDED = 10, 12
+CORPUS = "bandai-walk"
 RATER_SHARE = 0.8  # each automatic rater learns from 80% of the recorded clips
 PAPER = {
     "V.A": "arousal is controlled well, valence to some extent; each zone is recognisable",
@@ -47,7 +56,14 @@ def _rate(rec: AffectRecogniser, table, i: int) -> np.ndarray:
     return rec.rate_clip(rows)[0] if len(rows) else np.full(2, np.nan)
 
 
-def _generated_clip(ckpt, schedule, frames: int, rng, name: str, labels: dict) -> Clip:
+def _generated_clip(
+    ckpt: Checkpoint,
+    schedule: Schedule,
+    frames: int,
+    rng: np.random.Generator,
+    name: str,
+    labels: dict[str, float],
+) -> Clip:
     gen = generate(ckpt, schedule, frames, rng=rng)
     return Clip(generation_motions(ckpt, gen, name=name)[0], dict(labels), name, "generated")
 
@@ -77,7 +93,7 @@ def reproduce_paper(
     study: bool = True,
     progress: bool = True,
     transition_model: str | Path | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Run Section V and write ``report.json``, ``report.md`` and the files they refer to.
     ``transition_model`` is the checkpoint for V.B, which the paper trained longer (2000
     epochs): by default the shipped 2000-epoch model when ``model`` is not given, else
@@ -90,10 +106,16 @@ def reproduce_paper(
     ckpt = load_checkpoint(model_path)
     fps = ckpt.representation.fps_
     frames = round(seconds * fps)
-    recorded = load_corpus("bandai-walk", data_root, labelled_only=True, progress=progress)
-    ref = build_reference(recorded, rng, "bandai-walk", progress=progress)
+    recorded = load_corpus(CORPUS, data_root, labelled_only=True, progress=progress)
+    if len(recorded) < N_RECORDED:
+        where = "the data root" if data_root is None else str(data_root)
+        raise ConfigError(
+            f"corpus {CORPUS} under {where}: {len(recorded)} labelled clips; V.D's validation "
+            f"needs at least {N_RECORDED} recorded clips"
+        )
+    ref = build_reference(recorded, rng, CORPUS, progress=progress)
     rec = ref.recogniser
-    report: dict = {"model": str(model_path), "seed": seed, "paper": PAPER}
+    report: dict[str, Any] = {"model": str(model_path), "seed": seed, "paper": PAPER}
     trans_ckpt = ckpt
     if transition_model is None and model is None:
         transition_model = LONG_TRAINED
@@ -104,6 +126,12 @@ def reproduce_paper(
 
     # V.A expressivity: every zone, seeded from the same zone (HVLA: from the nearest)
     zones = sorted(ckpt.seeds) + (["HVLA"] if "HVLA" not in ckpt.seeds else [])
+    if len(zones) * clips_per_zone < N_GENERATED:
+        raise ConfigError(
+            f"{model_path}: {len(zones)} zones x --clips-per-zone {clips_per_zone} make fewer "
+            f"than the {N_GENERATED} generated clips V.D needs; use --clips-per-zone "
+            f"{-(-N_GENERATED // len(zones))} or more"
+        )
     gen_clips: list[Clip] = []
     for zone in tqdm(zones, "V.A zones", disable=not progress):
         v, a = zone_centre(zone)
@@ -205,28 +233,45 @@ def reproduce_paper(
     # V.D validation: 10 generated and 12 recorded clips, rated by automatic raters
     report["V.D"] = _validation(out, ckpt, gen_clips, recorded, ref, rng, study, progress)
     atomic_write_text(out / "report.json", json.dumps(report, indent=2))
-    atomic_write_text(out / "report.md", _markdown(report))
+    atomic_write_text(out / "report.md", report_markdown(report))
     return report
 
 
-def _validation(out, ckpt, gen_clips, recorded, ref, rng, study: bool, progress: bool) -> dict:
-    gen = [gen_clips[i] for i in rng.choice(len(gen_clips), 10, replace=False)]
-    by_zone: dict[str, list[int]] = {}
+def pick_recorded(recorded: Sequence[Clip], n: int, rng: np.random.Generator) -> list[int]:
+    """Indices of ``n`` distinct clips of ``recorded``, round robin over their zones (in sorted
+    order), each zone's clip drawn at random from those not yet picked."""
+    if len(recorded) < n:
+        raise ValueError(f"{n} clips cannot be picked from {len(recorded)}")
+    by_zone: dict[str | None, list[int]] = {}
     for i, c in enumerate(recorded):
         by_zone.setdefault(c.zone, []).append(i)
-    picks = []
-    while len(picks) < 12:  # round robin over the recorded zones
-        for z in sorted(by_zone):
+    picks: list[int] = []
+    while len(picks) < n:
+        for z in sorted(by_zone, key=str):
             left = [i for i in by_zone[z] if i not in picks]
-            if left and len(picks) < 12:
+            if left and len(picks) < n:
                 picks.append(int(rng.choice(left)))
-    rec_clips = [recorded[i] for i in picks]
+    return picks
+
+
+def _validation(
+    out: Path,
+    ckpt: Checkpoint,
+    gen_clips: list[Clip],
+    recorded: list[Clip],
+    ref,
+    rng: np.random.Generator,
+    study: bool,
+    progress: bool,
+) -> dict[str, Any]:
+    gen = [gen_clips[i] for i in rng.choice(len(gen_clips), N_GENERATED, replace=False)]
+    rec_clips = [recorded[i] for i in pick_recorded(recorded, N_RECORDED, rng)]
     clips = rec_clips + gen
     kinds = ["recorded"] * len(rec_clips) + ["generated"] * len(gen)
     table = featurise(clips, desc="V.D features")
     raters = _raters(ref, rng)
     ratings = np.array([[_rate(r, table, i) for r in raters] for i in range(len(clips))])
-    result: dict = {"n_raters": N_RATERS, "raters": "affect recognisers on 80% subsets"}
+    result: dict[str, Any] = {"n_raters": N_RATERS, "raters": "affect recognisers on 80% subsets"}
     for d, dim in enumerate(("valence", "arousal")):
         per_clip = np.nanmean(ratings[:, :, d], axis=1)
         rec_r = [per_clip[i] for i, k in enumerate(kinds) if k == "recorded"]
@@ -273,98 +318,9 @@ def _validation(out, ckpt, gen_clips, recorded, ref, rng, study: bool, progress:
     return result
 
 
-def _fmt(x: Sequence[float] | float | None) -> str:
-    if x is None:
-        return "-"
-    if isinstance(x, int | float):
-        return f"{x:+.2f}"
-    return "(" + ", ".join(f"{v:+.2f}" for v in x) + ")"
-
-
-def _markdown(r: dict) -> str:
-    lines = [
-        "# Section V of Alemi, Li & Pasquier (2015), reproduced",
-        "",
-        f"Model: `{r['model']}`, seed {r['seed']}. Recognised values come from an affect "
-        "recogniser trained on the recorded bandai-walk clips only (valence, arousal in [-1, 1]).",
-        "",
-        "## V.A Expressivity",
-        f"Paper: {r['paper']['V.A']}.",
-        "",
-        "| zone | commanded | recognised (generated) | speed generated | speed recorded |",
-        "| --- | --- | --- | --- | --- |",
-    ]
-    for z in r["V.A"]:
-        lines.append(
-            f"| {z['zone']} | {_fmt(z['commanded'])} | {_fmt(z['recognised_generated'])} | "
-            f"{z['walking_speed_generated']} | {z['walking_speed_recorded'] or '-'} |"
-        )
-    lines += [
-        "",
-        "![zones](V.A_zones.png)",
-        "",
-        "## V.B Transitions",
-        f"Paper: {r['paper']['V.B']}.",
-        "",
-        f"Model: `{r.get('transition_model', r['model'])}`.",
-        "",
-    ]
-    lines += [
-        "| transition | recognised before | after | right direction | speed before -> after "
-        "| stillest second after (of the mean before) |"
-    ]
-    lines += ["| --- | --- | --- | --- | --- | --- |"]
-    for t in r["V.B"]:
-        lines.append(
-            f"| {t['transition']} | {_fmt(t['recognised_before'])} | {_fmt(t['recognised_after'])} "
-            f"| {'yes' if t['moves_the_right_way'] else 'no'} | {t['speed_before']} -> "
-            f"{t['speed_after']} | {t['stillest_after']:.2f} |"
-        )
-    c = r["V.C"]
-    lines += ["", "## V.C Extrapolation", f"Paper: {r['paper']['V.C']}.", ""]
-    lines += ["| commanded arousal | recognised (v, a) | walking speed |", "| --- | --- | --- |"]
-    for p in c["points"]:
-        lines.append(
-            f"| {p['commanded_arousal']:+.1f} | {_fmt(p['recognised'])} | {p['walking_speed']} |"
-        )
-    lines += [
-        "",
-        "Speed rises monotonically with arousal: "
-        f"{'yes' if c['speed_monotonic_in_arousal'] else 'no'}; beyond +-1 it exaggerates: "
-        f"{'yes' if c['exaggerates_beyond_recorded'] else 'no'}.",
-        "",
-        "## V.D Validation",
-        f"Paper: {r['paper']['V.D']}.",
-        "",
-        f"Automatic raters: {r['V.D']['n_raters']} {r['V.D']['raters']}.",
-        "",
-        "| dimension | Mann-Whitney U | p | N1, N2 | Cronbach's alpha |",
-        "| --- | --- | --- | --- | --- |",
-    ]
-    for dim in ("valence", "arousal"):
-        d = r["V.D"][dim]
-        mw = d["mann_whitney"]
-        alpha = d["cronbach_alpha"]
-        lines.append(
-            f"| {dim} | {mw['U']} | {mw['p']:.3f} | {mw['n1']}, {mw['n2']} | "
-            f"{'-' if alpha is None else f'{alpha:.2f}'} |"
-        )
-    lines += ["", "Mean rating per commanded level (95% CI):", ""]
-    for dim in ("valence", "arousal"):
-        for key, m in r["V.D"][dim]["levels"].items():
-            ci = "" if m["ci_low"] is None else f" [{m['ci_low']:+.2f}, {m['ci_high']:+.2f}]"
-            lines.append(f"- {dim}, {key}: {m['mean']:+.2f}{ci} (n={m['n']})")
-    if "study_dir" in r["V.D"]:
-        lines += [
-            "",
-            f"The study kit is prepared in `{r['V.D']['study_dir']}` "
-            f"({r['V.D']['study_clips']} clips): `affectmotion study serve` runs it with people.",
-        ]
-    return "\n".join(lines) + "\n"
-
-
 def check_clips_per_zone(n: int) -> int:
-    # V.D draws 10 distinct generated clips from the 9 zones' clips
+    """``n`` if it is a usable ``--clips-per-zone``: V.D draws 10 distinct generated clips from
+    the zones' clips (9 zones: at least 2 each)."""
     if n < 2:
         raise ConfigError(f"--clips-per-zone must be >= 2 (V.D needs 10 generated clips), got {n}")
     return n

@@ -18,14 +18,19 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
 
 from affectmotion.errors import AffectMotionError, ConfigError, MocapFormatError
 
+if TYPE_CHECKING:
+    from affectmotion.mocap.positions import PointMotion
+    from affectmotion.mocap.skeleton import Motion
+    from affectmotion.representation import Representation
+
 MAX_FPS = 10_000.0  # a resampling target above this is a typo, and would exhaust memory
-MOTION_SUFFIXES = (".bvh", ".csv", ".skel")
 
 
 # -- helpers -----------------------------------------------------------------------------------
@@ -43,11 +48,14 @@ def _fps(text: str) -> float:
 
 def _expand(paths: Sequence[str]) -> list[Path]:
     """Files named directly, plus the motion files found (recursively) in named folders."""
+    from affectmotion.mocap.files import MOTION_SUFFIXES
+
+    wanted = (*MOTION_SUFFIXES, ".skel")
     out: list[Path] = []
     for text in paths:
         p = Path(text)
         if p.is_dir():
-            found = sorted(f for f in p.rglob("*") if f.suffix.lower() in MOTION_SUFFIXES)
+            found = sorted(f for f in p.rglob("*") if f.suffix.lower() in wanted)
             if not found:
                 raise ConfigError(f"{p}: no .bvh, .csv or .skel files in this folder")
             out += found
@@ -56,27 +64,16 @@ def _expand(paths: Sequence[str]) -> list[Path]:
     return out
 
 
-def read_motion_file(
-    path: Path, skel: str | Path | None = None, csv_fps: float | None = None
-):  # -> Motion | PointMotion
-    """Read a BVH or position CSV by its suffix (anything not ``.csv`` is read as BVH)."""
-    from affectmotion.mocap.bvh import read_bvh
-    from affectmotion.mocap.positions import DEFAULT_POSITION_FPS, read_position_csv
-
-    if path.suffix.lower() == ".csv":
-        return read_position_csv(path, skel, fps=csv_fps or DEFAULT_POSITION_FPS)
-    return read_bvh(path)
-
-
 def _summarise(path: Path, args: argparse.Namespace) -> list[str]:
     """One table row for a good file; raises the reader's error for a bad one."""
+    from affectmotion.mocap.files import read_motion
     from affectmotion.mocap.positions import read_point_skeleton
 
     if path.suffix.lower() == ".skel":
         sk = read_point_skeleton(path)
         n_roots = int((sk.parents < 0).sum())
         return [str(path), "skel", "-", "-", str(len(sk.names)), "-", "-", f"{n_roots} root"]
-    m = read_motion_file(path, args.skel, args.csv_fps)
+    m = read_motion(path, args.skel, args.csv_fps)
     if path.suffix.lower() == ".csv":
         kind, joints, channels = "csv", len(m.names), 3 * len(m.names)
         fps = f"{m.fps:g}*"
@@ -181,7 +178,9 @@ def cmd_corpus(args: argparse.Namespace) -> int:
 # -- data roundtrip ----------------------------------------------------------------------------
 
 
-def roundtrip(motion, fps: float | None = None):  # -> (rep, original, restored)
+def roundtrip(
+    motion: Motion | PointMotion, fps: float | None = None
+) -> tuple[Representation, Motion | PointMotion, Motion | PointMotion]:
     """Resample (optionally), fit a representation on this motion alone, transform and invert.
 
     Returns ``(representation, motion_at_fps, restored)``; the restored motion starts where the
@@ -212,7 +211,7 @@ def _skel_for(src: Path, skel: str | None) -> Path | None:
     return found[0] if len(found) == 1 else None
 
 
-def _positions(m) -> np.ndarray:
+def _positions(m: Motion | PointMotion) -> np.ndarray:
     from affectmotion.mocap.positions import PointMotion
 
     return m.positions if isinstance(m, PointMotion) else m.positions(include_end_sites=True)
@@ -220,6 +219,7 @@ def _positions(m) -> np.ndarray:
 
 def cmd_roundtrip(args: argparse.Namespace) -> int:
     from affectmotion.mocap.bvh import write_bvh
+    from affectmotion.mocap.files import read_motion
     from affectmotion.mocap.positions import PointMotion, write_position_csv
 
     src, out = Path(args.input), Path(args.out)
@@ -228,7 +228,7 @@ def cmd_roundtrip(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out {out}: a {src.suffix or 'BVH'} input is written as {want}")
     if out.resolve() == src.resolve():
         raise ConfigError(f"--out {out}: would overwrite the input")
-    motion = read_motion_file(src, args.skel, args.csv_fps)
+    motion = read_motion(src, args.skel, args.csv_fps)
     if motion.n_frames < 2:
         raise ConfigError(f"{src}: needs at least 2 frames, has {motion.n_frames}")
     rep, original, restored = roundtrip(motion, args.fps)
@@ -237,7 +237,7 @@ def cmd_roundtrip(args: argparse.Namespace) -> int:
     else:
         write_bvh(out, restored)
     # measure what was written, as a user reading OUT back would see it
-    written = read_motion_file(out, args.skel or _skel_for(src, args.skel), original.fps)
+    written = read_motion(out, args.skel or _skel_for(src, args.skel), original.fps)
     err = np.linalg.norm(_positions(written) - _positions(original), axis=-1)
     print(f"input:      {src} ({original.n_frames} frames at {original.fps:g} fps)")
     print(f"output:     {out}")

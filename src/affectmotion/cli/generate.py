@@ -51,18 +51,14 @@ def _frames(d: tuple[float, str] | None, fps: float, default: int) -> int:
 
 
 def _extra_context(items: list[str] | None) -> dict[str, float]:
+    from affectmotion.corpus.labels import finite_number
+
     out: dict[str, float] = {}
     for item in items or []:
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
             raise ConfigError(f"--context expects NAME=VALUE, got {item!r}")
-        try:
-            x = float(value)
-        except ValueError:
-            raise ConfigError(f"--context {name}: {value!r} is not a number") from None
-        if not math.isfinite(x):
-            raise ConfigError(f"--context {name}: {value!r} is not a finite number")
-        out[name.strip()] = x
+        out[name.strip()] = finite_number(value, f"--context {name}:")
     return out
 
 
@@ -147,7 +143,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
     schedule, n_frames = build_schedule(args, names, fps, tuple(ckpt.context.implied))
     seed_motion = None
     if args.seed_clip:
-        seed_motion = _read_clip(args.seed_clip)
+        from affectmotion.mocap.files import read_motion
+
+        seed_motion = read_motion(args.seed_clip)
     seed = args.seed
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**32))
@@ -181,17 +179,6 @@ def cmd_generate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 0
-
-
-def _read_clip(path: str) -> object:
-    p = Path(path)
-    if p.suffix.lower() == ".csv":
-        from affectmotion.mocap.positions import read_position_csv
-
-        return read_position_csv(p)
-    from affectmotion.mocap.bvh import read_bvh
-
-    return read_bvh(p)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

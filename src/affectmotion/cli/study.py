@@ -5,11 +5,21 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from affectmotion.apps.study.manifest import SOURCE_KINDS, load_manifest
+from affectmotion.cli.common import (
+    Subparsers,
+    add_command,
+    add_out_option,
+    add_seed_option,
+    options,
+)
 from affectmotion.errors import ConfigError
+
+if TYPE_CHECKING:
+    from affectmotion.apps.study.manifest import StudyManifest
+    from affectmotion.apps.study.storage import RatingRecord
 
 ADMIN_ENV = "AFFECTMOTION_STUDY_ADMIN_TOKEN"
 
@@ -27,28 +37,23 @@ def _kinds(text: str) -> list[str]:
 
 
 def cmd_prepare(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from affectmotion.apps.study.labels import read_label_csv
-    from affectmotion.apps.study.prepare import collect_clip_paths, prepare_study
+    from affectmotion.apps.study.prepare import prepare_study, study_clip_paths
 
     labels = read_label_csv(args.labels) if args.labels else None
     specs = [s for group in (args.clips or []) for s in group]
-    if not specs:
-        if not labels:
-            raise ConfigError("give --clips DIR_OR_LIST (or a --labels CSV listing the clips)")
-        paths = sorted(labels)
-    else:
-        exclude = [args.labels] if args.labels else []
-        paths = collect_clip_paths(specs, exclude=exclude)
+    paths = study_clip_paths(specs, labels, args.labels)
+    rng = np.random.default_rng(args.seed)
     manifest = prepare_study(
         paths,
         args.out,
-        rng=np.random.default_rng(args.seed),
+        rng=rng,
         labels=labels,
         default_kind=args.kind,
         video_format=args.format,
-        fps=args.fps,
-        max_seconds=args.max_seconds,
-        force=args.force,
+        **options(args, "fps", "max_seconds", "force"),
     )
     kinds = {k: sum(c.source_kind == k for c in manifest.clips) for k in SOURCE_KINDS}
     print(
@@ -64,17 +69,12 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     token = args.admin_token or os.environ.get(ADMIN_ENV) or None
     run_server(
-        args.study_dir,
-        _db(args),
-        host=args.host,
-        port=args.port,
-        admin_token=token,
-        seed=args.seed,
+        args.study_dir, _db(args), admin_token=token, **options(args, "host", "port", "seed")
     )
     return 0
 
 
-def _load(args: argparse.Namespace):
+def _load(args: argparse.Namespace) -> tuple[StudyManifest, list[RatingRecord]]:
     from affectmotion.apps.study.storage import read_ratings
 
     return load_manifest(args.study_dir), read_ratings(_db(args))
@@ -89,7 +89,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_labels(args: argparse.Namespace, manifest, ratings, out: str) -> None:
+def _write_labels(
+    args: argparse.Namespace, manifest: StudyManifest, ratings: list[RatingRecord], out: str
+) -> None:
     from affectmotion.apps.study.report import write_ratings_as_labels
 
     path, n = write_ratings_as_labels(
@@ -136,12 +138,9 @@ def _add_label_opts(p: argparse.ArgumentParser) -> None:
     )
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    study = subparsers.add_parser("study", help="run a perceptual study of generated motion")
-    study.set_defaults(func=lambda args: (study.print_help(), 1)[1])
-    sub = study.add_subparsers(dest="study_command", metavar="STEP")
-
-    p = sub.add_parser("prepare", help="render clips to videos with neutral names + manifest")
+def _register_prepare(sub: Subparsers) -> None:
+    help_ = "render clips to videos with neutral names + manifest"
+    p = add_command(sub, "prepare", cmd_prepare, help=help_)
     p.add_argument(
         "--clips",
         nargs="+",
@@ -149,12 +148,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="DIR_OR_LIST",
         help="clip files (.bvh/.csv), folders of them, or .txt lists of paths",
     )
-    p.add_argument("--out", required=True, metavar="STUDY_DIR", help="study folder to write")
+    add_out_option(p, "study folder to write", metavar="STUDY_DIR")
     p.add_argument(
         "--labels",
         metavar="CSV",
-        help="label CSV: path,valence,arousal[,source_kind]; other clips are "
-        "labelled from their file names (Bandai styles, zone codes like HVLA)",
+        help="label CSV: path,valence,arousal[,source_kind]; other clips are labelled from "
+        "their file names (Bandai styles, zone codes like HVLA)",
     )
     p.add_argument(
         "--kind",
@@ -170,44 +169,46 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="cut every clip to this many seconds (same length for all clips)",
     )
-    p.add_argument("--seed", type=int, default=None, help="seed for the neutral clip ids")
+    add_seed_option(p, None, "seed for the neutral clip ids")
     p.add_argument("--force", action="store_true", help="replace an existing study manifest")
-    p.set_defaults(func=cmd_prepare)
 
-    p = sub.add_parser("serve", help="serve the web questionnaire")
+
+def _register_serve(sub: Subparsers) -> None:
+    p = add_command(sub, "serve", cmd_serve, help="serve the web questionnaire")
     _add_db(p)
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8765, help="port (0: any free port)")
     p.add_argument(
         "--admin-token",
-        help=f"enables /api/admin/* with this bearer token ('random' makes one; "
-        f"also read from ${ADMIN_ENV})",
+        help=f"enables /api/admin/* with this bearer token ('random' makes one; also read "
+        f"from ${ADMIN_ENV})",
     )
-    p.add_argument(
-        "--seed", type=int, default=None, help="seed for the per-participant clip orders"
-    )
-    p.set_defaults(func=cmd_serve)
+    add_seed_option(p, None, "seed for the per-participant clip orders")
 
-    p = sub.add_parser("export", help="write every rating to a CSV file")
-    _add_db(p)
-    p.add_argument("--out", required=True, help="CSV file to write")
-    p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("analyze", help="statistics, figure and HTML report")
+def register(subparsers: Subparsers) -> None:
+    study = subparsers.add_parser("study", help="run a perceptual study of generated motion")
+    study.set_defaults(func=lambda args: (study.print_help(), 1)[1])
+    sub = study.add_subparsers(dest="study_command", metavar="STEP")
+    _register_prepare(sub)
+    _register_serve(sub)
+
+    p = add_command(sub, "export", cmd_export, help="write every rating to a CSV file")
     _add_db(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="folder for the report")
+    add_out_option(p, "CSV file to write", metavar="CSV")
+
+    p = add_command(sub, "analyze", cmd_analyze, help="statistics, figure and HTML report")
+    _add_db(p)
+    add_out_option(p, "folder for the report", metavar="DIR")
     p.add_argument(
         "--ratings-as-labels",
         metavar="OUT_CSV",
         help="also write perceived valence/arousal per clip as a label CSV",
     )
     _add_label_opts(p)
-    p.set_defaults(func=cmd_analyze)
 
-    p = sub.add_parser(
-        "ratings-as-labels", help="write perceived valence/arousal per clip as a corpus label CSV"
-    )
+    help_ = "write perceived valence/arousal per clip as a corpus label CSV"
+    p = add_command(sub, "ratings-as-labels", cmd_labels, help=help_)
     _add_db(p)
-    p.add_argument("--out", required=True, metavar="OUT_CSV", help="label CSV to write")
+    add_out_option(p, "label CSV to write", metavar="OUT_CSV")
     _add_label_opts(p)
-    p.set_defaults(func=cmd_labels)

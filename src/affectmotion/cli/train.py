@@ -9,21 +9,18 @@ Settings come from a TOML config (``paper`` by default, ``small`` for smoke runs
 flags override it. The model file is a checkpoint written every ``checkpoint_every`` epochs;
 ``--resume`` continues an interrupted run from it and ends with the same weights as an
 uninterrupted run. A JSON-lines log (one line per epoch) goes next to it. At the end the seed
-windows are vetted (:mod:`affectmotion.training.vetting`, ``[data] vet_seconds``): only those
-the trained model walks on from are kept.
+windows are vetted (:mod:`affectmotion.training.seeds`, ``[data] vet_seconds``): only those
+the trained model walks on from are kept. The work is :func:`affectmotion.training.train` and
+:func:`affectmotion.training.resume`; this module only reads the flags.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
-import time
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-
+from affectmotion.cli import common
 from affectmotion.cli.argtypes import non_negative_float as _non_negative_float
 from affectmotion.cli.argtypes import non_negative_int as _non_negative_int
 from affectmotion.cli.argtypes import positive_float as _positive_float
@@ -55,72 +52,8 @@ _OVERRIDES = {
 }
 
 
-def _load_clips(corpus: str, data: str | None, options: dict, progress: bool) -> tuple:
-    """The corpus at the run's fps (with ``phases``, every phase of a faster recording; with
-    ``time_scales``, a copy of every clip at each of those playing rates), and with ``tempo``
-    among the context labels every clip labelled with its tempo and the tempo's scale (else
-    None). The scale is the recorded clips', so a copy played faster gets a higher tempo."""
-    from affectmotion.corpus import load_corpus, phase_shifted
-    from affectmotion.corpus.tempo import TEMPO, with_copies
-
-    fps = float(options.get("fps", 30.0))
-    if options.get("phases"):
-        clips = phase_shifted(load_corpus(corpus, data, fps=None, progress=progress), fps)
-    else:
-        clips = load_corpus(corpus, data, fps=fps, progress=progress)
-    rates = options.get("time_scales") or ()
-    return with_copies(clips, rates, TEMPO in options.get("context", ()))
-
-
-def training_data_of(
-    ckpt: Any, corpus: str, data: str | None, options: dict, where: str
-) -> tuple[list, Any]:
-    """The clips (copies included) and prepared data a checkpoint was trained on, rebuilt from
-    its corpus with its representation and held-out split; refused (naming ``where``) when
-    the corpus no longer has those clips."""
-    from affectmotion.training.dataset import prepare_data
-
-    clips, _scale = _load_clips(corpus, data, options, False)
-    prep = prepare_data(
-        clips,
-        ckpt.context,
-        int(ckpt.model.config.order),
-        holdout=list(ckpt.meta.get("heldout_clips", [])) or ["none"],
-        representation=ckpt.representation,
-    )
-    if prep.train_clips != list(ckpt.meta.get("train_clips", [])):
-        raise ConfigError(f"{where}: corpus {corpus!r} no longer has the clips it was trained on")
-    return clips, prep
-
-
-def _with_tempo(coding: Any, clips: list, train_clips: list[str], scale: Any, meta: dict) -> Any:
-    """The coding with the tempo implied by the training clips' zones, and the speed scale in
-    ``meta``; the coding unchanged without a tempo dimension."""
-    from affectmotion.corpus.tempo import with_tempo_table
-
-    if scale is None:
-        return coding
-    names = set(train_clips)
-    meta["tempo_scale"] = scale.to_dict()
-    return with_tempo_table(coding, [c for c in clips if c.name in names])
-
-
-def _vet_seeds(out: Path, prep: Any, clips: list, run: Any, progress: bool) -> None:
-    """Keep the seed windows the trained model walks on from (all of each zone's candidates
-    tried again, also after ``--resume``), in the checkpoint at ``out``."""
-    from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
-    from affectmotion.training.dataset import seed_candidates
-    from affectmotion.training.vetting import with_vetted_seeds
-
-    candidates = seed_candidates(prep.train, clips, run.data)
-    ckpt, vetting = with_vetted_seeds(load_checkpoint(out), clips, candidates)
-    save_checkpoint(out, ckpt)
-    if progress:
-        for line in vetting.lines():
-            print(line, file=sys.stderr)
-
-
-def _explicit(args: argparse.Namespace) -> dict[tuple[str, str], Any]:
+def _explicit(args: argparse.Namespace) -> dict[tuple[str, str], object]:
+    """The config settings the flags given set."""
     out = {}
     for flag, where in _OVERRIDES.items():
         value = getattr(args, flag, None)
@@ -129,77 +62,21 @@ def _explicit(args: argparse.Namespace) -> dict[tuple[str, str], Any]:
     return out
 
 
-def _run_config(args: argparse.Namespace) -> Any:
-    from affectmotion.training.trainer import RunConfig, TrainConfig, load_config
-
-    base = load_config(args.config or "paper")
-    model, train, data = dict(base.model), base.train.to_dict(), dict(base.data)
-    sections = {"model": model, "train": train, "data": data}
-    for (section, key), value in _explicit(args).items():
-        sections[section][key] = value
-    return RunConfig(model=model, train=TrainConfig.from_dict(train), data=data)
-
-
-def _log_path(args: argparse.Namespace, out: Path) -> Path:
-    if args.log:
-        return Path(args.log)
-    return out.with_name(out.stem + ".log.jsonl")
-
-
-def _check_resume_overrides(args: argparse.Namespace, stored: dict) -> None:
-    """On --resume only --epochs (and bookkeeping) may change; the rest must match."""
-    allowed = {("train", "epochs"), ("train", "checkpoint_every"), ("train", "eval_every")}
-    for (section, key), value in _explicit(args).items():
-        if (section, key) in allowed:
-            continue
-        old = stored.get(section, {}).get(key)
-        if old != value and not (isinstance(old, list) and list(value) == old):
-            raise ConfigError(
-                f"--resume: {key}={value!r} differs from the run being resumed ({key}={old!r})"
-            )
+def _say(line: str) -> None:
+    print(line, file=sys.stderr)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from affectmotion.affect import ContextCoding
-    from affectmotion.model.backend import get_backend
-    from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
-    from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-    from affectmotion.training.dataset import prepare_data, seed_candidates
-    from affectmotion.training.trainer import RunConfig, TrainConfig, Trainer
+    from affectmotion.training import load_config, resume, train
+    from affectmotion.training.config import DEFAULT_CONFIG
 
     out = Path(args.out)
-    backend = get_backend(args.backend, args.device)
     progress = not args.quiet
-    state = None
-    history: list[dict] = []
+    log = Path(args.log) if args.log else out.with_name(out.stem + ".log.jsonl")
+    run = {"data_root": args.data, "log": log, "backend": args.backend, "device": args.device}
+    run |= {"progress": progress, "say": _say if progress else None}
     if args.resume:
-        ckpt = load_checkpoint(out, backend)
-        if ckpt.train_state is None:
-            raise ConfigError(f"{out}: this checkpoint holds no training state to resume")
-        stored = ckpt.config
-        _check_resume_overrides(args, stored)
-        train_cfg = dict(stored["train"])
-        for key in ("epochs", "checkpoint_every", "eval_every"):
-            if getattr(args, key, None) is not None:
-                train_cfg[key] = getattr(args, key)
-        run = RunConfig(
-            model=dict(stored["model"]),
-            train=TrainConfig.from_dict(train_cfg),
-            data=dict(stored["data"]),
-        )
-        corpus = args.corpus or ckpt.meta.get("corpus")
-        if args.corpus and args.corpus != ckpt.meta.get("corpus"):
-            raise ConfigError(
-                f"--resume: corpus {args.corpus!r} differs from {ckpt.meta.get('corpus')!r}"
-            )
-        seed = int(stored.get("seed", 0))
-        coding = ckpt.context
-        clips, prep = training_data_of(ckpt, corpus, args.data, run.data, f"--resume {out}")
-        model = ckpt.model
-        state = ckpt.train_state
-        history = ckpt.history
-        template = dataclasses.replace(ckpt, train_state=None)
-        train_rng = state.make_rng()
+        ckpt = resume(out, overrides=_explicit(args), corpus=args.corpus, **run)
     else:
         if not args.corpus:
             raise ConfigError("--corpus NAME is required (unless --resume)")
@@ -207,77 +84,16 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise ConfigError(
                 f"{out} exists: pass --resume to continue that run or --force to overwrite it"
             )
-        run = _run_config(args)
-        seed = int(args.seed if args.seed is not None else 0)
-        corpus = args.corpus
-        names = tuple(run.data.get("context", ["valence", "arousal"]))
-        coding = ContextCoding(names=names, constant=bool(run.model.get("context_constant", False)))
-        t0 = time.perf_counter()
-        clips, scale = _load_clips(corpus, args.data, run.data, progress)
-        order = int(run.model.get("order", 6))
-        prep = prepare_data(clips, coding, order, holdout=run.data.get("holdout", ["auto"]))
-        rng = np.random.default_rng(seed)
-        mcfg = FCRBMConfig(
-            n_visible=prep.train.n_visible,
-            n_context=coding.n_inputs,
-            n_hidden=int(run.model.get("n_hidden", 400)),
-            n_factors=int(run.model.get("n_factors", 300)),
-            order=order,
-            learn_R=bool(run.model.get("learn_R", False)),
-            n_features=run.model.get("n_features"),
-        )
-        model = FCRBM.init(mcfg, rng, backend)
-        seeds = seed_candidates(prep.train, clips, run.data)
-        meta = {
-            "corpus": corpus,
-            "train_clips": prep.train_clips,
-            "heldout_clips": prep.heldout_clips,
-            "unlabelled_clips": prep.unlabelled,
-            "zone_frames": prep.train.zone_counts(),
-        }
-        coding = _with_tempo(coding, clips, prep.train_clips, scale, meta)
-        meta["prepare_seconds"] = time.perf_counter() - t0
-        template = Checkpoint(
-            model=model,
-            representation=prep.representation,
-            seeds=seeds,
-            context=coding,
-            config={**run.to_dict(), "seed": seed},
-            meta=meta,
-        )
-        state = None
-        # the Trainer continues with the generator that initialised the weights
-        train_rng = rng
-    cfg: TrainConfig = run.train
-    if progress:
-        held = prep.heldout.n_frames if prep.heldout is not None else 0
-        print(
-            f"training on {prep.train.n_frames} frames of {len(prep.train_clips)} clips "
-            f"(D={prep.train.n_visible}, zones {prep.train.zone_counts()}), "
-            f"held out {held} frames of {len(prep.heldout_clips)} clips; "
-            f"{cfg.epochs} epochs, CD-{cfg.cd_steps}, backend {backend.name}/{backend.device}",
-            file=sys.stderr,
-        )
-    trainer = Trainer(
-        model,
-        prep.train,
-        cfg,
-        train_rng,
-        heldout=prep.heldout,
-        checkpoint_path=out,
-        template=template,
-        log_path=_log_path(args, out),
-        state=state,
-        history=history,
-        progress=progress,
-    )
-    result = trainer.run()
-    _vet_seeds(out, prep, clips, run, progress)
-    last = result.history[-1] if result.history else {}
-    summary = f"{out}: {result.epochs_done} epochs"
+        config = load_config(args.config or DEFAULT_CONFIG).with_overrides(_explicit(args))
+        if args.seed is not None:
+            run["seed"] = args.seed
+        ckpt = train(args.corpus, config, out=out, **run)
+    history = ckpt.history
+    last = history[-1] if history else {}
+    summary = f"{out}: {len(history)} epochs"
     if "recon_error" in last:
         summary += f", reconstruction error {last['recon_error']:.4f}"
-    evals = [h for h in result.history if "heldout_one_step" in h]
+    evals = [h for h in history if "heldout_one_step" in h]
     if evals:
         e = evals[-1]
         summary += (
@@ -288,18 +104,20 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "train",
-        help="train an FCRBM on a corpus",
-        description="Fit the representation on a corpus and train an FCRBM by contrastive "
-        "divergence. Settings come from --config (default: the paper's, 'paper'; 'small' for "
-        "quick runs; or a TOML file); flags override them. The model file is a checkpoint, "
-        "rewritten every checkpoint_every epochs; --resume continues an interrupted run.",
-    )
+DESCRIPTION = (
+    "Fit the representation on a corpus and train an FCRBM by contrastive divergence. Settings "
+    "come from --config (default: the paper's, 'paper'; 'small' for quick runs; or a TOML "
+    "file); flags override them. The model file is a checkpoint, rewritten every "
+    "checkpoint_every epochs; --resume continues an interrupted run."
+)
+
+
+def register(subparsers: common.Subparsers) -> None:
+    help_ = "train an FCRBM on a corpus"
+    p = common.add_command(subparsers, "train", cmd_train, help=help_, description=DESCRIPTION)
     p.add_argument("--corpus", metavar="NAME", help="bandai-walk, bandai-all, moda-bvh, ...")
-    p.add_argument("--data", metavar="DIR", default=None, help="data root")
-    p.add_argument("--out", metavar="MODEL", required=True, help="checkpoint file to write")
+    common.add_data_option(p)
+    common.add_out_option(p, "checkpoint file to write", metavar="MODEL")
     p.add_argument(
         "--config", metavar="FILE", default=None, help="paper (default), small, or a .toml"
     )
@@ -344,7 +162,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--eval-every", dest="eval_every", type=_non_negative_int)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out")
-    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    common.add_seed_option(p, None, "random seed (default 0)")
     p.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
     p.add_argument(
         "--backend",
@@ -404,5 +222,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--log", metavar="FILE", default=None, help="JSON-lines log (default MODEL.log.jsonl)"
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar or summary on stderr")
-    p.set_defaults(func=cmd_train)
+    common.add_quiet_option(p, "no progress bar or summary on stderr")

@@ -14,8 +14,7 @@ from tqdm import tqdm
 
 from affectmotion.corpus.clip import Clip
 from affectmotion.errors import AffectMotionError, ConfigError
-from affectmotion.mocap.bvh import read_bvh
-from affectmotion.mocap.positions import read_position_csv
+from affectmotion.mocap.files import read_motion
 from affectmotion.mocap.resample import resample
 
 REQUIRED = ("path", "valence", "arousal")
@@ -69,13 +68,9 @@ def load_manifest(path: str | Path, fps: float | None = 30.0, progress: bool = F
                 labels[key] = float(value)
             except ValueError:
                 labels[key] = value
+        skel = (row.get("skeleton") or "").strip()
         try:
-            if file.suffix.lower() == ".bvh":
-                motion = read_bvh(file)
-            else:
-                skel = row.get("skeleton")
-                skel_path = (manifest.parent / skel.strip()) if skel and skel.strip() else None
-                motion = read_position_csv(file, skel_path)
+            motion = read_motion(file, manifest.parent / skel if skel else None)
         except AffectMotionError as exc:
             raise ConfigError(f"{manifest}:{line}: {exc}") from None
         group = str(labels.get("group") or file.stem)

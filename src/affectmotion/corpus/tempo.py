@@ -23,7 +23,7 @@ import numpy as np
 from affectmotion.affect import AffectTable, ContextCoding, level_of
 from affectmotion.corpus.clip import TIME_SCALE, Clip, time_scaled
 from affectmotion.errors import ConfigError
-from affectmotion.generate.quality import walking_speed
+from affectmotion.mocap.kinematics import walking_speed
 
 TEMPO = "tempo"
 

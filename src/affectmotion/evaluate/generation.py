@@ -9,36 +9,35 @@ context as extra inputs) and, from their own checkpoint, the CRBM without gating
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
+from affectmotion.affect import zone_centre, zone_of
+from affectmotion.corpus.clip import Clip
 from affectmotion.errors import ConfigError
-from affectmotion.evaluate.features import DEFAULT_FPS, to_body, window_features
-
-ZONE_ORDER = [f"{v}V{a}A" for v in "HNL" for a in "HNL"]
-ZONE_VALUES = {
-    z: ({"H": 1.0, "N": 0.0, "L": -1.0}[z[0]], {"H": 1.0, "N": 0.0, "L": -1.0}[z[2]])
-    for z in ZONE_ORDER
-}
-#: (name, start zone, end zone): both dimensions, valence only, arousal only
-DEFAULT_TRANSITIONS = (
-    ("LVLA->HVHA", "LVLA", "HVHA"),
-    ("HVHA->LVLA", "HVHA", "LVLA"),
-    ("LVNA->HVNA", "LVNA", "HVNA"),
-    ("NVLA->NVHA", "NVLA", "NVHA"),
-)
+from affectmotion.evaluate.body import DEFAULT_FPS, to_body
+from affectmotion.evaluate.features import window_features
+from affectmotion.evaluate.recogniser import AffectRecogniser
+from affectmotion.generate.export import rows_to_motion
+from affectmotion.generate.sampler import DEFAULT_GIBBS, generate
+from affectmotion.generate.seeding import pick_seed
+from affectmotion.mocap.positions import PointMotion
+from affectmotion.mocap.skeleton import Motion
+from affectmotion.model.baselines import LinearAR, RepeatLast
+from affectmotion.model.checkpoint import Checkpoint
+from affectmotion.model.protocol import Predictor as RowModel
+from affectmotion.representation import RootStart
+from affectmotion.training.dataset import checkpoint_training_set
 
 
 @dataclass
 class GeneratedClip:
     """A generated motion with the affect it was commanded (duck-types corpus ``Clip``)."""
 
-    motion: Any
+    motion: Motion | PointMotion
     labels: dict
     name: str
     group: str
@@ -46,13 +45,11 @@ class GeneratedClip:
 
     @property
     def zone(self) -> str | None:
-        from affectmotion.affect import zone_of
-
         v, a = self.labels.get("valence"), self.labels.get("arousal")
         return None if v is None or a is None else zone_of(v, a)
 
 
-def _context_values(checkpoint: Any, valence: np.ndarray, arousal: np.ndarray) -> np.ndarray:
+def _context_values(checkpoint: Checkpoint, valence: np.ndarray, arousal: np.ndarray) -> np.ndarray:
     """Public context ``(..., L)`` with valence/arousal set, implied dimensions (tempo) from
     their tables and any other dimension at 0."""
     names = list(checkpoint.context.names)
@@ -65,9 +62,10 @@ def _context_values(checkpoint: Any, valence: np.ndarray, arousal: np.ndarray) -
     return checkpoint.context.from_affect(valence, arousal)
 
 
-def _va(checkpoint: Any, values: np.ndarray) -> np.ndarray:
-    names = list(checkpoint.context.names)
-    return values[..., [names.index("valence"), names.index("arousal")]]
+#: one random generator per stream
+Rngs = Sequence[np.random.Generator]
+#: what a predictor gives: rows (B, T, D), seed rows (B, N, D), each stream's root start
+Output = tuple[np.ndarray, np.ndarray, list[RootStart | None]]
 
 
 class Predictor:
@@ -75,13 +73,7 @@ class Predictor:
 
     name = "model"
 
-    def run(
-        self,
-        checkpoint: Any,
-        values: np.ndarray,
-        rngs: Sequence[np.random.Generator],
-        progress: bool,
-    ) -> tuple[np.ndarray, np.ndarray, list]:
+    def run(self, checkpoint: Checkpoint, values: np.ndarray, rngs: Rngs, progress: bool) -> Output:
         """``values`` (B, T, L) public context -> (rows (B, T, D), seeds (B, N, D), starts)."""
         raise NotImplementedError
 
@@ -93,15 +85,7 @@ class GibbsPredictor(Predictor):
         self.name = name
         self.n_gibbs = n_gibbs
 
-    def run(
-        self,
-        checkpoint: Any,
-        values: np.ndarray,
-        rngs: Sequence[np.random.Generator],
-        progress: bool,
-    ) -> tuple[np.ndarray, np.ndarray, list]:
-        from affectmotion.generate.sampler import DEFAULT_GIBBS, generate
-
+    def run(self, checkpoint: Checkpoint, values: np.ndarray, rngs: Rngs, progress: bool) -> Output:
         gen = generate(
             checkpoint,
             values,
@@ -117,19 +101,11 @@ class GibbsPredictor(Predictor):
 class RowPredictor(Predictor):
     """A baseline with ``generate(seed, context)`` (RepeatLast, LinearAR) seeded like the model."""
 
-    def __init__(self, model: Any, name: str) -> None:
+    def __init__(self, model: RowModel, name: str) -> None:
         self.model = model
         self.name = name
 
-    def run(
-        self,
-        checkpoint: Any,
-        values: np.ndarray,
-        rngs: Sequence[np.random.Generator],
-        progress: bool,
-    ) -> tuple[np.ndarray, np.ndarray, list]:
-        from affectmotion.generate.sampler import pick_seed
-
+    def run(self, checkpoint: Checkpoint, values: np.ndarray, rngs: Rngs, progress: bool) -> Output:
         seeds = np.stack(
             [pick_seed(checkpoint, values[i, 0], rngs[i])[0] for i in range(len(values))]
         )
@@ -138,59 +114,24 @@ class RowPredictor(Predictor):
         return rows, seeds, [None] * len(values)
 
 
-def _checkpoint_training_set(checkpoint: Any, clips: Sequence) -> Any:
-    """The TrainingSet of the checkpoint's training clips (all of ``clips`` if it names none),
-    in its representation and order."""
-    from affectmotion.training.dataset import prepare_data
-
-    train_names = set(checkpoint.meta.get("train_clips", []))
-    use = [c for c in clips if not train_names or c.name in train_names]
-    if not use:
-        raise ConfigError("none of the checkpoint's training clips is in the corpus given")
-    prep = prepare_data(
-        use,
-        checkpoint.context,
-        int(checkpoint.model.order),
-        holdout=["none"],
-        representation=checkpoint.representation,
-    )
-    return prep.train
-
-
-def _train_config(checkpoint: Any, epochs: int | None) -> Any:
-    """The checkpoint's training settings, with ``epochs`` instead of its own if given."""
-    from affectmotion.training.trainer import TrainConfig
-
-    cfg = dict(checkpoint.config.get("train", {}))
-    if epochs is not None:
-        cfg["epochs"] = int(epochs)
-    return TrainConfig.from_dict(cfg)
-
-
-def linear_ar_baseline(checkpoint: Any, clips: Sequence) -> RowPredictor:
+def linear_ar_baseline(checkpoint: Checkpoint, clips: Sequence[Clip]) -> RowPredictor:
     """Fit the linear autoregressive baseline on the checkpoint's training clips."""
-    from affectmotion.model.baselines import LinearAR
-
-    return RowPredictor(LinearAR.fit(_checkpoint_training_set(checkpoint, clips)), "linear-ar")
+    return RowPredictor(LinearAR.fit(checkpoint_training_set(checkpoint, clips)), "linear-ar")
 
 
-def repeat_last_baseline(checkpoint: Any) -> RowPredictor:
-    from affectmotion.model.baselines import RepeatLast
-
+def repeat_last_baseline(checkpoint: Checkpoint) -> RowPredictor:
     return RowPredictor(
         RepeatLast(int(checkpoint.model.order), int(checkpoint.model.n_visible)), "repeat-last"
     )
 
 
 def _motions(
-    checkpoint: Any,
+    checkpoint: Checkpoint,
     rows: np.ndarray,
     seeds: np.ndarray,
-    starts: Sequence[Any],
+    starts: Sequence[RootStart | None],
     names: Sequence[str],
-) -> list:
-    from affectmotion.generate.export import rows_to_motion
-
+) -> list[Motion | PointMotion]:
     out = []
     for i, name in enumerate(names):
         out.append(rows_to_motion(checkpoint, rows[i], seeds[i, -1], starts[i], name))
@@ -198,7 +139,7 @@ def _motions(
 
 
 def zone_set(
-    checkpoint: Any,
+    checkpoint: Checkpoint,
     predictor: Predictor,
     zones: Sequence[str],
     per_zone: int,
@@ -210,8 +151,8 @@ def zone_set(
     if per_zone < 1 or n_frames < 1:
         raise ConfigError("need at least one clip per zone and one frame")
     zl = [z for z in zones for _ in range(per_zone)]
-    v = np.array([ZONE_VALUES[z][0] for z in zl], dtype=np.float32)
-    a = np.array([ZONE_VALUES[z][1] for z in zl], dtype=np.float32)
+    v = np.array([zone_centre(z)[0] for z in zl], dtype=np.float32)
+    a = np.array([zone_centre(z)[1] for z in zl], dtype=np.float32)
     values = _context_values(checkpoint, v, a)[:, None, :].repeat(n_frames, axis=1)
     rngs = rng.spawn(len(zl))
     # one batch per zone: streams sharing a context take the sampler's fast path, and every
@@ -233,9 +174,9 @@ def zone_set(
 
 
 def transition_set(
-    checkpoint: Any,
+    checkpoint: Checkpoint,
     predictor: Predictor,
-    transitions: Sequence[tuple[str, str, str]],
+    transitions: Sequence[tuple[str, str]],
     per_transition: int,
     hold_s: float,
     ramp_s: float,
@@ -243,15 +184,17 @@ def transition_set(
     rng: np.random.Generator,
     progress: bool = False,
 ) -> list[GeneratedClip]:
-    """Clips whose commanded affect holds one zone, ramps to another, then holds it."""
+    """Clips whose commanded affect holds one zone, ramps to another, then holds it, for each
+    (source zone, target zone) of ``transitions`` (named ``"SOURCE->TARGET"``)."""
     fps = float(getattr(checkpoint.representation, "fps_", DEFAULT_FPS))
     hold, ramp, after = (round(x * fps) for x in (hold_s, ramp_s, after_s))
     n = hold + ramp + after
     t = np.arange(n)
     w = np.clip((t - hold + 1) / max(ramp, 1), 0.0, 1.0) if ramp else (t >= hold).astype(float)
     sched, names, labels = [], [], []
-    for tname, a, b in transitions:
-        va, vb = np.array(ZONE_VALUES[a]), np.array(ZONE_VALUES[b])
+    for a, b in transitions:
+        tname = f"{a}->{b}"
+        va, vb = np.array(zone_centre(a)), np.array(zone_centre(b))
         path = va[None] * (1 - w[:, None]) + vb[None] * w[:, None]
         for k in range(per_transition):
             sched.append(path)
@@ -274,7 +217,7 @@ def transition_set(
 
 
 def trajectory(
-    recogniser: Any, clip: GeneratedClip, hop_s: float = 0.25
+    recogniser: AffectRecogniser, clip: GeneratedClip, hop_s: float = 0.25
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Recognised valence/arousal over sliding windows of a clip, with the commanded values at
     the window centres: ``(times (W,), recognised (W, 2), commanded (W, 2))``."""
@@ -291,7 +234,7 @@ def trajectory(
 
 
 def analyse_transitions(
-    recogniser: Any,
+    recogniser: AffectRecogniser,
     clips: Sequence[GeneratedClip],
     hold_s: float,
     ramp_s: float,
@@ -335,105 +278,3 @@ def analyse_transitions(
             }
         )
     return out
-
-
-def train_without_zone(
-    checkpoint: Any,
-    clips: Sequence,
-    zone: str,
-    rng: np.random.Generator,
-    epochs: int | None = None,
-    progress: bool = False,
-) -> Any:
-    """A new model with the checkpoint's settings, trained on the corpus minus one zone."""
-    from affectmotion.model.backend import get_backend
-    from affectmotion.model.checkpoint import Checkpoint
-    from affectmotion.model.fcrbm import FCRBM
-    from affectmotion.training.dataset import prepare_data, seed_candidates
-    from affectmotion.training.trainer import Trainer
-    from affectmotion.training.vetting import with_vetted_seeds
-
-    if zone not in ZONE_ORDER:
-        raise ConfigError(f"--holdout-zone: {zone!r} is not a zone code ({', '.join(ZONE_ORDER)})")
-    keep = [c for c in clips if c.zone is not None and c.zone != zone]
-    if len(keep) == len([c for c in clips if c.zone is not None]):
-        raise ConfigError(f"--holdout-zone {zone}: the corpus has no clip of that zone to hold out")
-    tcfg = _train_config(checkpoint, epochs)
-    model_cfg = checkpoint.model.config
-    if getattr(checkpoint.model, "kind", "") != "fcrbm":
-        raise ConfigError("--holdout-zone retrains the FCRBM; the model given is not one")
-    rates = checkpoint.config.get("data", {}).get("time_scales") or ()
-    coding, keep, meta = _kept_clips_and_coding(checkpoint.context, keep, rates)
-    prep = prepare_data(keep, coding, int(model_cfg.order), holdout=["none"])
-    model_cfg = dataclasses.replace(model_cfg, n_visible=prep.train.n_visible)
-    model = FCRBM.init(model_cfg, rng, get_backend("numpy"))
-    seeds = seed_candidates(prep.train, keep, checkpoint.config.get("data", {}))
-    template = Checkpoint(
-        model=model,
-        representation=prep.representation,
-        seeds=seeds,
-        context=coding,
-        config={**checkpoint.config, "train": tcfg.to_dict()},
-        meta={
-            "corpus": checkpoint.meta.get("corpus"),
-            "train_clips": prep.train_clips,
-            "heldout_zone": zone,
-            "zone_frames": prep.train.zone_counts(),
-            **meta,
-        },
-    )
-    trainer = Trainer(model, prep.train, tcfg, rng, template=template, progress=progress)
-    result = trainer.run()
-    # the seed windows the new model walks on from, as ``affectmotion train`` keeps them
-    return with_vetted_seeds(dataclasses.replace(template, model=result.model), keep)[0]
-
-
-def _kept_clips_and_coding(coding: Any, keep: Sequence, rates: Sequence[float]) -> tuple:
-    """The kept clips with their copies at the checkpoint's time scales, and, for a tempo
-    model, relabelled on the kept clips' own tempo scale, the coding with their table (the
-    held-out zone's tempo from the additive fit, not from its clips) and the scale for the new
-    model's meta: nothing of the held-out zone leaks in. Otherwise the coding as it is."""
-    from affectmotion.corpus.tempo import TEMPO, with_copies, with_tempo_table
-
-    tempo = TEMPO in coding.implied
-    clips = [
-        dataclasses.replace(c, labels={k: x for k, x in c.labels.items() if k != TEMPO})
-        for c in keep
-    ]
-    clips, scale = with_copies(clips, rates, tempo)
-    if scale is None:
-        return coding, clips, {}
-    return with_tempo_table(coding, clips), clips, {"tempo_scale": scale.to_dict()}
-
-
-def train_crbm_baseline(
-    checkpoint: Any,
-    clips: Sequence,
-    rng: np.random.Generator,
-    epochs: int,
-    progress: bool = False,
-) -> Any:
-    """The CRBM without context gating (context only in the biases), trained by the project's
-    Trainer on the checkpoint's training clips with its representation, hidden units, order
-    and training settings (``epochs`` epochs), as a checkpoint sharing the model's seeds."""
-    from affectmotion.model.baselines import CRBM, CRBMConfig
-    from affectmotion.training.trainer import Trainer
-
-    train = _checkpoint_training_set(checkpoint, clips)
-    tcfg = _train_config(checkpoint, epochs)
-    ccfg = CRBMConfig(
-        n_visible=train.n_visible,
-        n_context=checkpoint.context.n_inputs,
-        n_hidden=int(checkpoint.model.n_hidden),
-        order=int(checkpoint.model.order),
-    )
-    model = CRBM.init(ccfg, rng)
-    result = Trainer(model, train, tcfg, rng, progress=progress).run()
-    meta = {**checkpoint.meta, "baseline": "crbm", "epochs": int(epochs)}
-    return dataclasses.replace(
-        checkpoint,
-        model=result.model,
-        config={**checkpoint.config, "train": tcfg.to_dict()},
-        meta=meta,
-        train_state=None,
-    )

@@ -24,8 +24,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import stats
 
-from affectmotion.errors import ConfigError
-from affectmotion.evaluate.features import Body
+from affectmotion.evaluate.body import Body
 
 
 # -- affect ------------------------------------------------------------------------------------
@@ -133,7 +132,7 @@ def mann_whitney_u(x: Sequence, y: Sequence, method: str = "auto") -> MannWhitne
     y = np.asarray(y, dtype=np.float64).ravel()
     nx, ny = len(x), len(y)
     if nx == 0 or ny == 0:
-        raise ConfigError("the Mann-Whitney test needs at least one value in each sample")
+        raise ValueError("the Mann-Whitney test needs at least one value in each sample")
     allv = np.concatenate([x, y])
     r = _ranks(allv)
     u = float(r[:nx].sum() - nx * (nx + 1) / 2.0)
@@ -141,7 +140,7 @@ def mann_whitney_u(x: Sequence, y: Sequence, method: str = "auto") -> MannWhitne
     if method == "auto":
         method = "exact" if (min(nx, ny) <= 8 and not ties) else "asymptotic"
     if method not in ("exact", "asymptotic"):
-        raise ConfigError(f"unknown Mann-Whitney method {method!r} (auto, exact, asymptotic)")
+        raise ValueError(f"unknown Mann-Whitney method {method!r} (auto, exact, asymptotic)")
     big = max(u, nx * ny - u)
     if method == "exact":
         counts = _u_null_counts(nx, ny)
@@ -191,7 +190,7 @@ def frechet_distance(x: np.ndarray, y: np.ndarray) -> float:
     """FID-style distance between feature sets ``x`` (N, K) and ``y`` (M, K)."""
     x, y = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(y, float))
     if len(x) < 2 or len(y) < 2:
-        raise ConfigError("the Fréchet distance needs at least two samples in each set")
+        raise ValueError("the Fréchet distance needs at least two samples in each set")
     return gaussian_frechet(x.mean(0), np.cov(x, rowvar=False), y.mean(0), np.cov(y, rowvar=False))
 
 
@@ -202,7 +201,7 @@ def kernel_distance(
     x, y = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(y, float))
     m, n = len(x), len(y)
     if m < 2 or n < 2:
-        raise ConfigError("the kernel distance needs at least two samples in each set")
+        raise ValueError("the kernel distance needs at least two samples in each set")
     g = 1.0 / x.shape[1] if gamma is None else gamma
     kxx = (g * x @ x.T + coef0) ** degree
     kyy = (g * y @ y.T + coef0) ** degree
@@ -247,9 +246,6 @@ class FootSkate:
     mean_speed: float
     weighted: float
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
 
 def foot_skating(
     body: Body, contact_height: float = 0.01, speed: float = 0.5, points: str = "toe"
@@ -264,13 +260,13 @@ def foot_skating(
     score about 0.1, mostly swing frames miscounted as contact).
     """
     if points not in ("toe", "ankle"):
-        raise ConfigError(f"foot points must be 'toe' or 'ankle', not {points!r}")
+        raise ValueError(f"foot points must be 'toe' or 'ankle', not {points!r}")
     n_contact = n_skate = 0
     contact_frac, speeds, weighted = [], [], []
     for side in ("l", "r"):
         p = body.role(f"{points}_{side}")
         if len(p) < 3:
-            raise ConfigError("foot skating needs at least 3 frames")
+            raise ValueError("foot skating needs at least 3 frames")
         _, slot, velocities, _, _ = body.kinematics()
         vel = velocities[:, slot[f"{points}_{side}"]]
         hs = np.hypot(vel[:, 0], vel[:, 2])
@@ -295,7 +291,7 @@ def kinematic_magnitudes(body: Body, order: int) -> np.ndarray:
     """Magnitudes of the ``order``-th derivative (2: acceleration, 3: jerk) of every role point,
     all frames and points flattened (m/s^order)."""
     if order not in (1, 2, 3):
-        raise ConfigError(f"derivative order must be 1, 2 or 3, not {order}")
+        raise ValueError(f"derivative order must be 1, 2 or 3, not {order}")
     d = body.kinematics()[1 + order]
     return np.linalg.norm(d, axis=-1).ravel()
 
@@ -338,11 +334,11 @@ def npss(reference: np.ndarray, predicted: np.ndarray) -> float:
     ref = np.asarray(reference, dtype=np.float64)
     pred = np.asarray(predicted, dtype=np.float64)
     if ref.shape != pred.shape:
-        raise ConfigError(f"NPSS needs sequences of equal shape, got {ref.shape} and {pred.shape}")
+        raise ValueError(f"NPSS needs sequences of equal shape, got {ref.shape} and {pred.shape}")
     if ref.ndim == 2:
         ref, pred = ref[None], pred[None]
     if ref.ndim != 3 or ref.shape[1] < 2:
-        raise ConfigError("NPSS needs (T, D) or (N, T, D) arrays with T >= 2")
+        raise ValueError("NPSS needs (T, D) or (N, T, D) arrays with T >= 2")
     pr = np.abs(np.fft.rfft(ref, axis=1)) ** 2
     pp = np.abs(np.fft.rfft(pred, axis=1)) ** 2
     tr, tp = pr.sum(axis=1), pp.sum(axis=1)  # (N, D)
@@ -424,7 +420,7 @@ def step_response(
     c = np.asarray(commanded, float)
     before, after = t < step_time, t >= step_time
     if before.sum() < 1 or after.sum() < 2:
-        raise ConfigError("a step response needs recognised values before and after the step")
+        raise ValueError("a step response needs recognised values before and after the step")
     initial = float(r[before].mean())
     t_after = t[after]
     tail = t_after >= t_after[0] + (1.0 - final_fraction) * (t_after[-1] - t_after[0])

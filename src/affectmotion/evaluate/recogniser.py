@@ -29,28 +29,19 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
+from affectmotion.affect import levels_of, zone_code
 from affectmotion.atomic import atomic_write
 from affectmotion.errors import CheckpointError, ConfigError
+from affectmotion.evaluate.body import DEFAULT_FPS
+from affectmotion.evaluate.features import FEATURE_NAMES
+from affectmotion.evaluate.table import ClipFeatures
 
 FORMAT = "affectmotion-recogniser"
 FORMAT_VERSION = 1
 LEVELS = (-1, 0, 1)
 LEVEL_NAMES = ("low", "neutral", "high")
 DIMENSIONS = ("valence", "arousal")
-LEVEL_THRESHOLD = 1.0 / 3.0
 FEATURE_CLIP = 6.0  # standardised features are clipped to +-6 sd (wild generated motion)
-
-
-def level_of(values: np.ndarray | float, threshold: float = LEVEL_THRESHOLD) -> np.ndarray:
-    """-1 / 0 / +1 for values below ``-threshold``, in between, above ``threshold``."""
-    v = np.asarray(values, dtype=np.float64)
-    return np.where(v > threshold, 1, np.where(v < -threshold, -1, 0)).astype(np.int64)
-
-
-def zone_code(valence_level: int, arousal_level: int) -> str:
-    """``(1, -1)`` -> ``"HVLA"``."""
-    letter = {-1: "L", 0: "N", 1: "H"}
-    return f"{letter[int(valence_level)]}V{letter[int(arousal_level)]}A"
 
 
 def zone_weights(levels: np.ndarray) -> np.ndarray:
@@ -180,10 +171,10 @@ class AffectRecogniser:
 
     def _standardise(self, x: np.ndarray) -> np.ndarray:
         if self.mean_ is None:
-            raise ConfigError("the recogniser is not fitted")
+            raise RuntimeError("the recogniser is not fitted")
         x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != len(self.mean_):
-            raise ConfigError(
+            raise ValueError(
                 f"expected ({len(self.mean_)} features) per row, got an array of shape {x.shape}"
             )
         return np.clip((x - self.mean_) / self.scale_, -FEATURE_CLIP, FEATURE_CLIP)
@@ -201,12 +192,12 @@ class AffectRecogniser:
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64).reshape(len(x), -1)
         if y.shape[1] != len(self.dimensions):
-            raise ConfigError(f"y has {y.shape[1]} columns but dimensions are {self.dimensions}")
+            raise ValueError(f"y has {y.shape[1]} columns but dimensions are {self.dimensions}")
         if len(x) < 4:
             raise ConfigError(f"too few windows to train a recogniser ({len(x)})")
         if not np.all(np.isfinite(x)) or not np.all(np.isfinite(y)):
             raise ConfigError("recogniser training data contain NaN or infinite values")
-        levels = level_of(y)
+        levels = levels_of(y)
         for d, name in enumerate(self.dimensions):
             if len(np.unique(levels[:, d])) < 2:
                 raise ConfigError(
@@ -258,7 +249,7 @@ class AffectRecogniser:
         """A clip's rating from its windows: mean values ``(L,)``, mean level probs ``(L, 3)``."""
         x = np.asarray(x, dtype=np.float64)
         if len(x) == 0:
-            raise ConfigError("a clip with no windows cannot be rated (shorter than a window?)")
+            raise ValueError("a clip with no windows cannot be rated (shorter than a window?)")
         return self.predict_values(x).mean(axis=0), self.predict_level_proba(x).mean(axis=0)
 
     # -- persistence --------------------------------------------------------------------------
@@ -277,7 +268,7 @@ class AffectRecogniser:
     def save(self, path: str | Path) -> Path:
         """Write the fitted recogniser to ``path`` (``.npz``, no pickles), atomically."""
         if self.mean_ is None:
-            raise ConfigError("cannot save a recogniser that is not fitted")
+            raise RuntimeError("cannot save a recogniser that is not fitted")
         arrays = {
             name: getattr(self, name)
             for name in (
@@ -341,10 +332,6 @@ class HeldOut:
     def clip_levels(self) -> np.ndarray:
         return self.clip_proba.argmax(axis=2) - 1
 
-    @property
-    def window_levels(self) -> np.ndarray:
-        return self.window_proba.argmax(axis=2) - 1
-
 
 def clip_means(clip_ids: Sequence, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean of ``values`` rows per clip id, in order of first appearance."""
@@ -361,7 +348,7 @@ def cross_validate(
     clip_ids: Sequence,
     rng: np.random.Generator,
     n_folds: int = 5,
-    **recogniser_kwargs: object,
+    **recogniser_kwargs: float,
 ) -> HeldOut:
     """Grouped k-fold: every window is predicted by a recogniser that never saw its group.
 
@@ -369,7 +356,7 @@ def cross_validate(
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64).reshape(len(x), -1)
-    levels = level_of(y)
+    levels = levels_of(y)
     strata = [zone_code(*lv) for lv in levels[:, :2]] if y.shape[1] >= 2 else None
     folds = group_folds(groups, n_folds, rng, strata)
     vals = np.zeros_like(y)
@@ -383,3 +370,25 @@ def cross_validate(
     _, clip_true = clip_means(clip_ids, y)
     _, clip_proba = clip_means(clip_ids, proba)
     return HeldOut(vals, proba, ids, clip_true, clip_vals, clip_proba, folds)
+
+
+# -- on a features table -------------------------------------------------------------------------
+def train_recogniser(table: ClipFeatures, **kwargs: float) -> AffectRecogniser:
+    """Fit the recogniser on the labelled windows of ``table`` (``kwargs``: its penalties)."""
+    lab = table.labelled()
+    if len(lab.x) == 0:
+        raise ConfigError("no labelled windows to train the affect recogniser on")
+    rec = AffectRecogniser(
+        feature_names=list(FEATURE_NAMES),
+        settings={"window_s": table.window_s, "hop_s": table.hop_s, "fps": DEFAULT_FPS},
+        **kwargs,
+    )
+    return rec.fit(lab.x, lab.window_y)
+
+
+def held_out(table: ClipFeatures, rng: np.random.Generator, n_folds: int = 5) -> HeldOut:
+    """Grouped cross-validation of the recogniser on the labelled clips of ``table``."""
+    lab = table.labelled()
+    return cross_validate(
+        lab.x, lab.window_y, lab.window_groups, [lab.names[c] for c in lab.clip], rng, n_folds
+    )

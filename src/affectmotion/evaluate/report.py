@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from affectmotion.affect import ZONES
 from affectmotion.atomic import atomic_write_text
 from affectmotion.evaluate.features import FEATURES
 
-ZONE_ORDER = [f"{v}V{a}A" for v in "HNL" for a in "HNL"]
 LEVEL_LABELS = ("low", "neutral", "high")
 KEY_FEATURES = (
     "speed", "cadence", "stride_length", "head_inclination", "trunk_flexion", "arm_swing",
@@ -108,13 +108,13 @@ def plot_confusions(sets: Sequence[Mapping]) -> str | None:
         rows = cm.sum(axis=1, keepdims=True)
         frac = np.divide(cm, rows, out=np.zeros_like(cm), where=rows > 0)
         ax.imshow(frac, vmin=0, vmax=1, cmap="Blues")
-        for i in range(9):
-            for j in range(9):
+        for i in range(len(ZONES)):
+            for j in range(len(ZONES)):
                 if cm[i, j]:
                     ax.text(j, i, int(cm[i, j]), ha="center", va="center", fontsize=7,
                             color="white" if frac[i, j] > 0.5 else "black")  # fmt: skip
-        ax.set_xticks(range(9), ZONE_ORDER, rotation=90, fontsize=7)
-        ax.set_yticks(range(9), ZONE_ORDER, fontsize=7)
+        ax.set_xticks(range(len(ZONES)), ZONES, rotation=90, fontsize=7)
+        ax.set_yticks(range(len(ZONES)), ZONES, fontsize=7)
         ax.set_xlabel("recognised zone")
         ax.set_ylabel("commanded zone")
         ax.set_title(str(s["name"]), fontsize=9)
@@ -185,7 +185,7 @@ def plot_features(
     idx = {n: i for i, n in enumerate(FEATURES)}
     names = [n for n in names if n in idx]
     sets = list(features)
-    zones = [z for z in ZONE_ORDER if any(z in set(features[s]["zones"]) for s in sets)]
+    zones = [z for z in ZONES if any(z in set(features[s]["zones"]) for s in sets)]
     if not zones:
         return None
     cols = 2
@@ -329,7 +329,7 @@ def _zone_table(s: Mapping) -> str:
         for c, _ in ZONE_COLUMNS
     )
     rows = []
-    for zone in [z for z in ZONE_ORDER if z in per]:
+    for zone in [z for z in ZONES if z in per]:
         e = per[zone]
         cells = []
         for c, path in ZONE_COLUMNS:

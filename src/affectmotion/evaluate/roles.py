@@ -29,9 +29,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from affectmotion.errors import AffectMotionError
+from affectmotion.mocap.positions import PointMotion
+from affectmotion.mocap.skeleton import Motion
 
 SIDES = ("l", "r")
-#: Every role, in a fixed order. Roles after ``REQUIRED_ROLES`` may be filled by a substitute.
+#: Every role, in a fixed order.
 ROLES: tuple[str, ...] = (
     "pelvis",
     "spine",
@@ -54,22 +56,10 @@ ROLES: tuple[str, ...] = (
     "ankle_r",
     "toe_r",
 )
-REQUIRED_ROLES: tuple[str, ...] = (
-    "pelvis",
-    "head",
-    "shoulder_l",
-    "elbow_l",
-    "wrist_l",
-    "shoulder_r",
-    "elbow_r",
-    "wrist_r",
-    "hip_l",
-    "knee_l",
-    "ankle_l",
-    "hip_r",
-    "knee_r",
-    "ankle_r",
-)
+#: roles a skeleton may lack: the point of a neighbouring role stands in for them
+SUBSTITUTABLE_ROLES: tuple[str, ...] = ("spine", "chest", "neck", "head_top", "toe_l", "toe_r")
+#: roles every skeleton must have a point for, in :data:`ROLES` order
+REQUIRED_ROLES: tuple[str, ...] = tuple(r for r in ROLES if r not in SUBSTITUTABLE_ROLES)
 
 
 class RoleNotFoundError(AffectMotionError):
@@ -96,18 +86,8 @@ class RoleMap:
     def __getitem__(self, role: str) -> int:
         return self.indices[role]
 
-    def index_array(self, roles: Sequence[str] = ROLES) -> np.ndarray:
-        return np.array([self.indices[r] for r in roles], dtype=np.int64)
-
     def point_name(self, role: str) -> str:
         return self.names[self.indices[role]]
-
-    def to_dict(self) -> dict:
-        return {
-            "kind": self.kind,
-            "roles": {r: self.names[i] for r, i in self.indices.items()},
-            "substituted": dict(self.substituted),
-        }
 
 
 # -- the three known skeletons ------------------------------------------------------------------
@@ -455,7 +435,7 @@ def _generic_roles(names: list[str], parents: np.ndarray) -> tuple[dict[str, int
     return {r: idx[r] for r in ROLES}, subst
 
 
-def roles_for(motion: object) -> RoleMap:
+def roles_for(motion: Motion | PointMotion) -> RoleMap:
     """Roles of a :class:`~affectmotion.mocap.skeleton.Motion` (end sites included) or a
     :class:`~affectmotion.mocap.positions.PointMotion`."""
     skeleton = getattr(motion, "skeleton", None)

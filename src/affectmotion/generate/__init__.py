@@ -1,4 +1,4 @@
-"""Generation: affect schedules, the batched Gibbs sampler, live agents, and export.
+"""Generation: affect schedules, seeding, the batched Gibbs sampler, live agents, and export.
 
 from affectmotion.generate import Agent, constant, generate, transition
 gen = generate(checkpoint, transition([0, -1], [0, 1], hold=60, frames=30), 300, rng=7)
@@ -6,7 +6,7 @@ agent = Agent(checkpoint, rng=7)
 pose = agent.step(valence=0.5, arousal=1.0)
 """
 
-from affectmotion.generate.agent import Agent, Crowd, Pose, PoseDecoder, Poses
+from affectmotion.generate.agent import Agent, Crowd, Pose, Poses
 from affectmotion.generate.export import (
     export_generation,
     generation_motions,
@@ -15,36 +15,28 @@ from affectmotion.generate.export import (
     write_motion,
     write_rows,
 )
-from affectmotion.generate.sampler import (
-    Generation,
-    Sampler,
-    Streams,
-    generate,
-    nearest_zone,
-    pick_seed,
-    reference_next,
-    seed_rows_from_motion,
-    stream_rngs,
-)
+from affectmotion.generate.sampler import Generation, Sampler, Streams, generate, stream_rngs
 from affectmotion.generate.schedule import (
     Schedule,
     constant,
+    context_array,
     keyframes,
     read_schedule,
     transition,
 )
+from affectmotion.generate.seeding import nearest_zone, pick_seed, seed_rows_from_motion
 
 __all__ = [
     "Agent",
     "Crowd",
     "Generation",
     "Pose",
-    "PoseDecoder",
     "Poses",
     "Sampler",
     "Schedule",
     "Streams",
     "constant",
+    "context_array",
     "export_generation",
     "generate",
     "generation_motions",
@@ -53,7 +45,6 @@ __all__ = [
     "output_paths",
     "pick_seed",
     "read_schedule",
-    "reference_next",
     "rows_to_motion",
     "seed_rows_from_motion",
     "stream_rngs",

@@ -17,25 +17,20 @@ the same seed and, frame by frame, the same states as a schedule produces exactl
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+from numpy.typing import ArrayLike
 
 from affectmotion.errors import ConfigError
-from affectmotion.generate.sampler import (
-    DEFAULT_GIBBS,
-    DEFAULT_GUARD,
-    DEFAULT_INIT_NOISE,
-    Sampler,
-    pick_seed,
-    root_start_of_end,
-    seed_rows_from_motion,
-    stream_rngs,
-)
-from affectmotion.representation.expmap import expmap_to_matrices
-from affectmotion.representation.root import RootStart, yaw_matrices
+from affectmotion.generate.export import rows_to_motion
+from affectmotion.generate.sampler import UNSET, Sampler, Unset, sampler_for, stream_rngs
+from affectmotion.generate.seeding import pick_seed, root_start_of_end, seed_rows_from_motion
+from affectmotion.mocap.positions import PointMotion
+from affectmotion.mocap.skeleton import Motion
+from affectmotion.model.checkpoint import Checkpoint
+from affectmotion.representation.root import RootStart
+from affectmotion.representation.stepwise import FramePoses, StepwiseInverse
 
 
 # -- poses -----------------------------------------------------------------------------------
@@ -63,20 +58,15 @@ class Pose:
     quaternions: np.ndarray | None = None
 
 
-@dataclass
-class Poses:
-    """One frame of every agent of a crowd: the fields of :class:`Pose` with a leading axis."""
+@dataclass(kw_only=True)
+class Poses(FramePoses):
+    """One frame of every agent of a crowd: the fields of :class:`Pose` with a leading axis
+    (the representation's :class:`~affectmotion.representation.stepwise.FramePoses`, and per
+    agent its ``frame`` index, public ``context`` and model ``rows``)."""
 
     frame: np.ndarray
     context: np.ndarray
     rows: np.ndarray
-    root_position: np.ndarray
-    heading: np.ndarray
-    root_rotation: np.ndarray
-    positions: np.ndarray
-    channels: np.ndarray | None = None
-    rotations: np.ndarray | None = None
-    quaternions: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -99,167 +89,23 @@ class Poses:
         )
 
 
-# -- per-frame decoding ----------------------------------------------------------------------
-@dataclass
-class _RootState:
-    psi: np.ndarray  # (B,) heading
-    x: np.ndarray  # (B,) ground x
-    z: np.ndarray  # (B,) ground z
-    channels: np.ndarray | None  # (B, C) last emitted BVH channels
-
-
-class PoseDecoder:
-    """The representation's inverse for one frame of many agents at a time, integrating each
-    agent's root incrementally: the same numbers as ``Representation.inverse_transform`` of
-    each agent's whole sequence.
-
-    BVH models: the local rotations come straight from the rows' exp maps (and the mover's
-    from its tilt under the agent's integrated heading), the mover's translation from its
-    integrated ground position; each Euler triple is the equivalent nearest the agent's previous
-    frame. Position models: each frame goes through the representation's own inverse placed at
-    the origin facing +Z (its root deltas zeroed), then is turned and moved."""
-
-    ROOT_FEATURES = ("root.heading_delta", "root.velocity.side", "root.velocity.forward")
-
-    def __init__(self, representation: Any) -> None:
-        rep = representation
-        if rep is None or not hasattr(rep, "keep_"):
-            raise ConfigError("the checkpoint has no fitted representation: cannot make poses")
-        self.rep = rep
-        self.kind = rep.kind_
-        names = list(rep.all_names_)
-        kept = list(rep.dim_names_)
-        for n in self.ROOT_FEATURES:
-            if n not in names:
-                raise ConfigError(f"the representation has no {n!r} feature: cannot make poses")
-        # the root deltas: their raw columns, and their rows' dimensions where they are kept
-        self.delta_cols = [names.index(n) for n in self.ROOT_FEATURES]
-        self.delta_dims = [kept.index(n) for n in self.ROOT_FEATURES if n in kept]
-        if self.kind == "positions":
-            self.names = list(rep.point_names_)
-            return
-        sk = rep.skeleton_
-        self.sk = sk
-        self.names = list(sk.names)
-        self.mover = int(rep.mover_)
-        self.mover_pos_cols = sk.position_columns(self.mover)
-        self.orders: dict[str, list[int]] = {}
-        for j in range(sk.n_joints):
-            if sk.rotation_order(j):
-                self.orders.setdefault(sk.rotation_order(j), []).append(j)
-        self.order_cols = {
-            o: np.array([sk.rotation_columns(j) for j in js]) for o, js in self.orders.items()
-        }
-        # what does not change from frame to frame: the held channels, the local rotations
-        # they give (joints whose rotation is not a feature) and the mover's ancestors
-        self.held = np.zeros(sk.n_channels)
-        self.held[rep.held_cols_] = rep.held_values_
-        self.rest_rotations = sk.local_rotations(self.held[None])[0]
-        rw, pw = sk.world_transforms(self.held[None])
-        parent = int(sk.parents[self.mover])
-        self.anc_rot = rw[0, parent] if parent >= 0 else np.eye(3)
-        self.anc_pos = pw[0, parent] if parent >= 0 else np.zeros(3)
-        self.rot_joints = list(rep.rot_joints_)
-
-    def _n_points(self) -> int:
-        return self.sk.n_joints + len(self.sk.end_parents)
-
-    def start_state(self, starts: Sequence[RootStart]) -> _RootState:
-        return _RootState(
-            psi=np.array([s.heading for s in starts], np.float64),
-            x=np.array([s.x for s in starts], np.float64),
-            z=np.array([s.z for s in starts], np.float64),
-            channels=None,
-        )
-
-    def decode(
-        self, rows: np.ndarray, state: _RootState, integrate: np.ndarray | None = None
-    ) -> tuple[dict[str, np.ndarray | None], _RootState]:
-        """Pose arrays of one new frame per agent and the updated state. ``integrate`` (B,)
-        bool: False places the frame at the state's position (an anchor), True (default)
-        moves it by its root deltas first."""
-        rows = np.asarray(rows, np.float64)
-        B = len(rows)
-        move = np.ones(B, bool) if integrate is None else np.asarray(integrate, bool)
-        raw = self.rep.unstandardise(rows)
-        d = raw[:, self.delta_cols]
-        # the same integration as representation.root.integrate_ground, one frame at a time
-        psi = state.psi + np.where(move, d[:, 0], 0.0)
-        c, s = np.cos(psi), np.sin(psi)
-        gx = state.x + np.where(move, c * d[:, 1] + s * d[:, 2], 0.0)
-        gz = state.z + np.where(move, -s * d[:, 1] + c * d[:, 2], 0.0)
-        if self.kind == "positions":
-            # every agent's frame at the origin facing +Z, then turned and moved
-            local = rows.copy()
-            for k in self.delta_dims:
-                local[:, k] = -self.rep.mean_[k] / self.rep.std_[k]
-            base = self.rep.inverse_transform(local)
-            yaw = yaw_matrices(psi)
-            shift = np.stack([gx, np.zeros(B), gz], axis=1)
-            pos = base.positions @ np.swapaxes(yaw, 1, 2) + shift[:, None]
-            out = {
-                "root_position": pos[:, 0].copy(),
-                "heading": psi,
-                "root_rotation": yaw,
-                "positions": pos,
-            }
-            return out, _RootState(psi, gx, gz, None)
-        sk = self.sk
-        # straight from the exp maps to local rotation matrices (the representation's inverse
-        # without its Euler round trip), the mover's placed by the integrated root
-        rot = np.broadcast_to(self.rest_rotations, (B, sk.n_joints, 3, 3)).copy()
-        n_rot = 3 * len(self.rot_joints)
-        local = expmap_to_matrices(raw[:, 7 : 7 + n_rot].reshape(B, -1, 3))
-        rot[:, self.rot_joints] = self.rep.ref_rotations_ @ local  # exp maps are relative
-        r_world = yaw_matrices(psi) @ expmap_to_matrices(raw[:, 4:7])
-        rot[:, self.mover] = self.anc_rot.T @ r_world
-        x_world = np.stack([gx, raw[:, 3], gz], axis=1)
-        values = np.broadcast_to(self.held, (B, sk.n_channels)).copy()
-        values[:, self.mover_pos_cols] = (x_world - self.anc_pos) @ self.anc_rot
-        # each Euler triple: the equivalent nearest the previous frame's (as_euler's on the first)
-        prev = state.channels
-        for order, joints in self.orders.items():
-            cols = self.order_cols[order]
-            values[:, cols] = _continuous_euler_step(
-                rot[:, joints], order, None if prev is None else prev[:, cols]
-            )
-        rw, pw = sk.world_transforms(values, rot_local=rot)
-        if len(sk.end_parents):
-            ends = pw[:, sk.end_parents] + np.einsum(
-                "beij,ej->bei", rw[:, sk.end_parents], sk.end_offsets
-            )
-            pw = np.concatenate([pw, ends], axis=1)
-        quats = Rotation.from_matrix(rot.reshape(-1, 3, 3)).as_quat().reshape(B, -1, 4)
-        out = {
-            "root_position": pw[:, self.mover].copy(),
-            "heading": psi,
-            "root_rotation": rw[:, self.mover].copy(),
-            "positions": pw,
-            "channels": values,
-            "rotations": rot,
-            "quaternions": quats,
-        }
-        return out, _RootState(psi, gx, gz, values)
-
-
-def _continuous_euler_step(mats: np.ndarray, order: str, prev: np.ndarray | None) -> np.ndarray:
-    """Euler angles (degrees) of ``(B, k, 3, 3)`` rotations, each the equivalent nearest
-    ``prev`` (B, k, 3): the same rule as :func:`affectmotion.mocap.rotations.continuous_euler`."""
-    B, k = mats.shape[:2]
-    base = Rotation.from_matrix(mats.reshape(-1, 3, 3)).as_euler(order, degrees=True)
-    base = base.reshape(B, k, 3)
-    if prev is None:
-        return base
-    twin = base + np.array([180.0, 0.0, 180.0])
-    twin[..., 1] = -base[..., 1] if order[0] == order[2] else 180.0 - base[..., 1]
-    cands = np.stack([base, twin])
-    cands = cands + 360.0 * np.round((prev[None] - cands) / 360.0)
-    dist = np.abs(cands - prev[None]).sum(axis=-1)  # (2, B, k)
-    pick = np.argmin(dist, axis=0)
-    return np.where(pick[..., None] == 1, cands[1], cands[0])
-
-
 # -- agents ----------------------------------------------------------------------------------
+@dataclass
+class Member:
+    """One agent of a crowd, beyond its row of the crowd's batched arrays: its generator, where
+    its trajectory starts, whether it is seeded, the zone and source of its seed, the seed's
+    last row (``anchor``: the frame its trajectory is integrated from) and, in a recording
+    crowd, every row it generated since it was seeded."""
+
+    rng: np.random.Generator
+    start: RootStart
+    anchor: np.ndarray
+    seeded: bool = False
+    zone: str | None = None
+    source: str = ""
+    rows: list[np.ndarray] = field(default_factory=list)
+
+
 class Crowd:
     """Many agents stepped together: ``step(valence, arousal)`` takes one state per agent (or
     one for all) and returns :class:`Poses`.
@@ -267,113 +113,117 @@ class Crowd:
     ``rng`` (a Generator or an int seed) gives agent ``i`` the generator of stream ``i`` of
     :func:`~affectmotion.generate.sampler.generate`; ``starts`` the RootStart of each agent (default
     the origin facing +Z; with ``seed_motion`` where that clip ends); ``record`` keeps every
-    generated row (for :meth:`rows` / :meth:`motion`)."""
+    generated row (for :meth:`rows` / :meth:`motion`).
+
+    Per agent the crowd keeps a :class:`Member` (``members``) and a row of its batched arrays:
+    ``past`` (B, N*D) the model rows the next frame is conditioned on, ``frames`` (B,) frames
+    generated since seeding, and ``track`` (the representation's
+    :class:`~affectmotion.representation.stepwise.RootTrack`: where each agent stands)."""
 
     def __init__(
         self,
-        checkpoint: Any,
+        checkpoint: Checkpoint,
         n_agents: int = 1,
         rng: np.random.Generator | int | Sequence[np.random.Generator] | None = None,
-        n_gibbs: int = DEFAULT_GIBBS,
-        init_noise: float = DEFAULT_INIT_NOISE,
-        seed_motion: Any = None,
+        n_gibbs: int | Unset = UNSET,
+        init_noise: float | Unset = UNSET,
+        seed_motion: Motion | PointMotion | None = None,
         starts: Sequence[RootStart] | None = None,
         record: bool = False,
         sampler: Sampler | None = None,
         poses: bool = True,
-        guard: float | None = DEFAULT_GUARD,
+        guard: float | Unset | None = UNSET,
     ) -> None:
         if int(n_agents) < 0:
             raise ConfigError(f"a crowd needs >= 0 agents, got {n_agents}")
         n = int(n_agents)
         self.checkpoint = checkpoint
         self.coding = checkpoint.context
-        self.sampler = sampler or Sampler.for_checkpoint(checkpoint, n_gibbs, init_noise, guard)
+        self.sampler = sampler_for(checkpoint, sampler, n_gibbs, init_noise, guard, "Crowd")
         self.order, self.D = self.sampler.order, self.sampler.n_visible
         self.L = self.coding.n_dims
-        self.make_poses = bool(poses)
-        self.decoder = PoseDecoder(checkpoint.representation) if poses else None
+        self.steps: StepwiseInverse | None = None
+        if poses:
+            if checkpoint.representation is None:
+                raise ConfigError("the checkpoint has no fitted representation: cannot make poses")
+            self.steps = checkpoint.representation.stepwise()
         self.record = bool(record)
-        self._seed_clip_rows = None
-        self._seed_clip_start = None
+        self._seed_clip: tuple[np.ndarray, RootStart] | None = None
         if seed_motion is not None:
-            self._seed_clip_rows = seed_rows_from_motion(checkpoint, seed_motion)
-            self._seed_clip_start = root_start_of_end(checkpoint, seed_motion)
-        self.rngs: list[np.random.Generator] = stream_rngs(rng, n)
-        default = self._seed_clip_start or RootStart()
-        self.starts: list[RootStart] = list(starts) if starts is not None else [default] * n
-        if len(self.starts) != n:
-            raise ConfigError(f"{n} agents need {n} starts, got {len(self.starts)}")
+            self._seed_clip = (
+                seed_rows_from_motion(checkpoint, seed_motion),
+                root_start_of_end(checkpoint, seed_motion),
+            )
+        rngs = stream_rngs(rng, n)
+        starts = list(starts) if starts is not None else [self._default_start()] * n
+        if len(starts) != n:
+            raise ConfigError(f"{n} agents need {n} starts, got {len(starts)}")
+        self.members = [
+            Member(g, st, self._no_anchor()) for g, st in zip(rngs, starts, strict=True)
+        ]
         self.past = np.zeros((n, self.order * self.D), np.float32)
-        self.seeded = np.zeros(n, bool)
         self.frames = np.zeros(n, np.int64)
-        self.zones: list[str | None] = [None] * n
-        self.sources: list[str] = [""] * n
-        self.anchors = np.zeros((n, self.D), np.float32)
-        self._state = self.decoder.start_state(self.starts) if self.decoder else None
-        self._rows: list[list[np.ndarray]] = [[] for _ in range(n)]
+        self.track = self.steps.start(starts) if self.steps is not None else None
+        self._last_values = np.zeros((n, self.L), np.float32)
+
+    def _default_start(self) -> RootStart:
+        return self._seed_clip[1] if self._seed_clip is not None else RootStart()
+
+    def _no_anchor(self) -> np.ndarray:
+        return np.zeros(self.D, np.float32)
 
     # -- membership ---------------------------------------------------------------------------
     def __len__(self) -> int:
-        return len(self.rngs)
+        return len(self.members)
 
     @property
     def names(self) -> tuple[str, ...]:
         """The context dimensions a state has, in order (valence, arousal, ...)."""
         return tuple(self.coding.names)
 
+    @property
+    def zones(self) -> list[str | None]:
+        """The zone each agent was seeded from (None before its first step or for a clip)."""
+        return [m.zone for m in self.members]
+
+    def _check_index(self, index: int) -> None:
+        if not 0 <= index < len(self):
+            raise IndexError(f"no agent {index} in a crowd of {len(self)}")
+
     def add(self, rng: np.random.Generator, start: RootStart | None = None) -> int:
         """Add an agent with its own generator; returns its index."""
         if not isinstance(rng, np.random.Generator):
-            raise ConfigError("a new agent needs a numpy Generator")
-        self.rngs.append(rng)
-        self.starts.append(start or self._seed_clip_start or RootStart())
+            raise TypeError(f"a new agent needs a numpy Generator, got {type(rng).__name__}")
+        start = start or self._default_start()
+        self.members.append(Member(rng, start, self._no_anchor()))
         self.past = np.concatenate([self.past, np.zeros((1, self.order * self.D), np.float32)])
-        self.seeded = np.append(self.seeded, False)
         self.frames = np.append(self.frames, 0)
-        self.zones.append(None)
-        self.sources.append("")
-        self.anchors = np.concatenate([self.anchors, np.zeros((1, self.D), np.float32)])
-        self._rows.append([])
-        if self._state is not None:
-            s = self._state
-            st = self.starts[-1]
-            ch = s.channels
-            if ch is not None:
-                ch = np.concatenate([ch, np.zeros((1, ch.shape[1]))])
-            self._state = _RootState(
-                np.append(s.psi, st.heading), np.append(s.x, st.x), np.append(s.z, st.z), ch
-            )
-        return len(self.rngs) - 1
+        if self.track is not None:
+            self.track = self.track.append(start)
+        return len(self) - 1
 
     def remove(self, index: int) -> None:
         """Remove agent ``index`` (later agents move down by one)."""
-        n = len(self)
-        if not 0 <= index < n:
-            raise ConfigError(f"no agent {index} in a crowd of {n}")
-        keep = np.arange(n) != index
-        del self.rngs[index], self.starts[index], self.zones[index], self.sources[index]
-        del self._rows[index]
-        self.past, self.seeded, self.frames = self.past[keep], self.seeded[keep], self.frames[keep]
-        self.anchors = self.anchors[keep]
-        if self._state is not None:
-            s = self._state
-            ch = None if s.channels is None else s.channels[keep]
-            self._state = _RootState(s.psi[keep], s.x[keep], s.z[keep], ch)
+        self._check_index(index)
+        keep = np.arange(len(self)) != index
+        del self.members[index]
+        self.past, self.frames = self.past[keep], self.frames[keep]
+        if self.track is not None:
+            self.track = self.track.take(keep)
 
     def reset(self, index: int, start: RootStart | None = None) -> None:
         """Re-seed agent ``index`` at its next step (from a fresh window, its generator going
         on) and put it back at ``start`` (default: its original start)."""
-        if not 0 <= index < len(self):
-            raise ConfigError(f"no agent {index} in a crowd of {len(self)}")
+        self._check_index(index)
+        m = self.members[index]
         if start is not None:
-            self.starts[index] = start
-        self.seeded[index] = False
+            m.start = start
+        m.seeded = False
+        m.rows = []
         self.frames[index] = 0
-        self._rows[index] = []
 
     # -- stepping -----------------------------------------------------------------------------
-    def _values(self, values: Any) -> np.ndarray:
+    def _values(self, values: ArrayLike) -> np.ndarray:
         v = np.asarray(values, dtype=np.float32)
         n = len(self)
         if self.coding.implied and v.shape[-1:] == (len(self.coding.commanded),):
@@ -390,81 +240,56 @@ class Crowd:
         return np.ascontiguousarray(v)
 
     def _seed(self, values: np.ndarray) -> None:
-        todo = np.flatnonzero(~self.seeded)
+        todo = [i for i, m in enumerate(self.members) if not m.seeded]
         for i in todo:
-            if self._seed_clip_rows is not None:
-                rows, zone, source = self._seed_clip_rows, None, "seed clip"
+            m = self.members[i]
+            if self._seed_clip is not None:
+                rows, m.zone, m.source = self._seed_clip[0], None, "seed clip"
             else:
-                rows, zone, source = pick_seed(self.checkpoint, values[i], self.rngs[i])
+                rows, m.zone, m.source = pick_seed(self.checkpoint, values[i], m.rng)
             self.past[i] = rows.reshape(-1)
-            self.anchors[i] = rows[-1]
-            self.zones[i], self.sources[i] = zone, source
-            self.seeded[i] = True
-        if len(todo) and self.decoder is not None:
+            m.anchor = np.array(rows[-1], np.float32)
+            m.seeded = True
+        if todo and self.steps is not None and self.track is not None:
             # place each new agent's last seed frame at its start: the anchor of its trajectory
-            st = self._state
-            idx = todo
-            fresh = self.decoder.start_state([self.starts[i] for i in idx])
-            sub = _RootState(fresh.psi, fresh.x, fresh.z, None)
-            _out, new = self.decoder.decode(self.anchors[idx], sub, np.zeros(len(idx), bool))
-            st.psi[idx], st.x[idx], st.z[idx] = new.psi, new.x, new.z
-            if new.channels is not None:
-                if st.channels is None:
-                    st.channels = np.zeros((len(self), new.channels.shape[1]))
-                st.channels[idx] = new.channels
+            anchors = np.stack([self.members[i].anchor for i in todo])
+            fresh = self.steps.start([self.members[i].start for i in todo])
+            _, placed = self.steps.step(anchors, fresh, np.zeros(len(todo), bool))
+            self.track.put(np.array(todo), placed)
 
-    def step_rows(self, values: Any) -> np.ndarray:
+    def step_rows(self, values: ArrayLike) -> np.ndarray:
         """Advance every agent one frame in the public states ``values`` (B, L) or (L,);
         returns the new model rows (B, D) without making poses."""
         v = self._values(values)
         self._last_values = v
         if len(self) == 0:
             return np.zeros((0, self.D), np.float32)
-        if not self.seeded.all():
+        if not all(m.seeded for m in self.members):
             self._seed(v)
-        rows = self.sampler.step(self.past, self.coding.encode(v), self.rngs)
+        rows = self.sampler.step(self.past, self.coding.encode(v), [m.rng for m in self.members])
         D = self.D
         self.past[:, :-D] = self.past[:, D:]
         self.past[:, -D:] = rows
         self.frames += 1
         if self.record:
-            for i in range(len(self)):
-                self._rows[i].append(rows[i].copy())
+            for m, row in zip(self.members, rows, strict=True):
+                m.rows.append(row.copy())
         return rows
 
-    def step_context(self, values: Any) -> Poses:
+    def step_context(self, values: ArrayLike) -> Poses:
         """Advance every agent one frame in the public states ``values`` (B, L) or (L,)."""
-        if self.decoder is None:
-            raise ConfigError("this crowd was made with poses=False: use step_rows")
+        if self.steps is None or self.track is None:
+            raise RuntimeError("this crowd was made with poses=False: use step_rows")
         rows = self.step_rows(values)
         if len(self) == 0:
-            return self._empty_poses()
-        out, self._state = self.decoder.decode(rows, self._state)
-        return Poses(frame=self.frames - 1, context=self._last_values, rows=rows, **out)
+            return self._poses(self.steps.empty(), np.zeros((0, self.D), np.float32))
+        frame, self.track = self.steps.step(rows, self.track)
+        return self._poses(frame, rows)
 
-    def _empty_poses(self) -> Poses:
-        P = (
-            len(self.decoder.names)
-            if self.decoder.kind == "positions"
-            else (self.decoder._n_points())
-        )
-        bvh = self.decoder.kind != "positions"
-        J = len(self.decoder.names)
-        C = self.decoder.sk.n_channels if bvh else 0
-        return Poses(
-            frame=np.zeros(0, np.int64),
-            context=np.zeros((0, self.L), np.float32),
-            rows=np.zeros((0, self.D), np.float32),
-            root_position=np.zeros((0, 3)),
-            heading=np.zeros(0),
-            root_rotation=np.zeros((0, 3, 3)),
-            positions=np.zeros((0, P, 3)),
-            channels=np.zeros((0, C)) if bvh else None,
-            rotations=np.zeros((0, J, 3, 3)) if bvh else None,
-            quaternions=np.zeros((0, J, 4)) if bvh else None,
-        )
+    def _poses(self, frame: FramePoses, rows: np.ndarray) -> Poses:
+        return Poses(frame=self.frames - 1, context=self._last_values, rows=rows, **vars(frame))
 
-    def step(self, valence: Any, arousal: Any, *extra: Any) -> Poses:
+    def step(self, valence: ArrayLike, arousal: ArrayLike, *extra: ArrayLike) -> Poses:
         """Advance every agent one frame; each argument is one number for all agents or one
         per agent (extra context dimensions follow in the checkpoint's order; implied ones,
         such as tempo, may be left out)."""
@@ -484,16 +309,13 @@ class Crowd:
         """Every row agent ``index`` generated since it was seeded (needs ``record=True``)."""
         if not self.record:
             raise ConfigError("this crowd does not record its rows: make it with record=True")
-        r = self._rows[index]
+        r = self.members[index].rows
         return np.stack(r) if r else np.zeros((0, self.D), np.float32)
 
-    def motion(self, index: int, name: str = "agent") -> Any:
+    def motion(self, index: int, name: str = "agent") -> Motion | PointMotion:
         """Agent ``index``'s recorded frames as a motion (the same as the poses it returned)."""
-        from affectmotion.generate.export import rows_to_motion
-
-        return rows_to_motion(
-            self.checkpoint, self.rows(index), self.anchors[index], self.starts[index], name
-        )
+        m = self.members[index]
+        return rows_to_motion(self.checkpoint, self.rows(index), m.anchor, m.start, name)
 
 
 class Agent:
@@ -506,11 +328,11 @@ class Agent:
 
     def __init__(
         self,
-        checkpoint: Any,
+        checkpoint: Checkpoint,
         rng: np.random.Generator | int | None = None,
-        n_gibbs: int = DEFAULT_GIBBS,
-        init_noise: float = DEFAULT_INIT_NOISE,
-        seed_motion: Any = None,
+        n_gibbs: int | Unset = UNSET,
+        init_noise: float | Unset = UNSET,
+        seed_motion: Motion | PointMotion | None = None,
         start: RootStart | None = None,
         record: bool = False,
         sampler: Sampler | None = None,
@@ -538,7 +360,7 @@ class Agent:
     @property
     def zone(self) -> str | None:
         """The zone the agent was seeded from (None before its first step or for a clip)."""
-        return self.crowd.zones[0]
+        return self.crowd.members[0].zone
 
     @property
     def history(self) -> np.ndarray:
@@ -555,7 +377,9 @@ class Agent:
         self.crowd.reset(0, start)
 
     def rows(self) -> np.ndarray:
+        """Every row generated since the last reset (needs ``record=True``)."""
         return self.crowd.rows(0)
 
-    def motion(self, name: str = "agent") -> Any:
+    def motion(self, name: str = "agent") -> Motion | PointMotion:
+        """The recorded frames as a motion (needs ``record=True``)."""
         return self.crowd.motion(0, name)

@@ -10,26 +10,27 @@ frame, the equivalent angles nearest the previous ones.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from affectmotion.atomic import atomic_write
 from affectmotion.errors import ConfigError
+from affectmotion.generate.sampler import Generation
 from affectmotion.mocap.bvh import write_bvh
 from affectmotion.mocap.positions import PointMotion, write_position_csv
 from affectmotion.mocap.skeleton import Motion
+from affectmotion.model.checkpoint import Checkpoint
+from affectmotion.representation.root import RootStart
 
 FORMATS = {"bvh": ".bvh", "csv": ".csv", "npy": ".npy"}
 
 
 def rows_to_motion(
-    checkpoint: Any,
+    checkpoint: Checkpoint,
     rows: np.ndarray,
     anchor: np.ndarray | None = None,
-    start: Any = None,
+    start: RootStart | None = None,
     name: str = "",
 ) -> Motion | PointMotion:
     """Model rows ``(T, D)`` -> a motion of T frames at the model's fps.
@@ -48,7 +49,9 @@ def rows_to_motion(
     return m.slice(1, m.n_frames)
 
 
-def generation_motions(checkpoint: Any, gen: Any, name: str = "generated") -> list[Any]:
+def generation_motions(
+    checkpoint: Checkpoint, gen: Generation, name: str = "generated"
+) -> list[Motion | PointMotion]:
     """One motion per stream of a :class:`~affectmotion.generate.sampler.Generation`."""
     out = []
     for i in range(gen.n_streams):
@@ -118,11 +121,15 @@ def write_motion(path: str | Path, motion: Motion | PointMotion, fmt: str) -> Pa
         return write_bvh(path, motion)
     if fmt == "csv":
         return write_position_csv(path, point_motion(motion))
-    raise ConfigError(f"{path}: write_motion writes bvh or csv, not {fmt!r}")
+    raise ValueError(f"{path}: write_motion writes bvh or csv, not {fmt!r}")
 
 
 def export_generation(
-    checkpoint: Any, gen: Any, out: str | Path, fmt: str = "bvh", name: str | None = None
+    checkpoint: Checkpoint,
+    gen: Generation,
+    out: str | Path,
+    fmt: str = "bvh",
+    name: str | None = None,
 ) -> list[Path]:
     """Write every stream of a generation to :func:`output_paths` ``(out, n, fmt)``."""
     paths = output_paths(out, gen.n_streams, fmt)
@@ -130,12 +137,3 @@ def export_generation(
         return [write_rows(p, gen.rows[i]) for i, p in enumerate(paths)]
     motions = generation_motions(checkpoint, gen, name or Path(out).stem)
     return [write_motion(p, m, fmt) for p, m in zip(paths, motions, strict=True)]
-
-
-def motions_finite(motions: Sequence[Motion | PointMotion]) -> bool:
-    """True when no motion holds a NaN or infinity."""
-    for m in motions:
-        data = m.values if isinstance(m, Motion) else m.positions
-        if not np.all(np.isfinite(data)):
-            return False
-    return True

@@ -1,15 +1,13 @@
 """Checks on generated motion against the training data: bounded, walking, moving, controlled.
 
-Everything is measured on joint positions in the *body frame*: the root's ground position is
-subtracted and the heading removed (rotation about +Y), so a figure walking in circles and one
-walking straight compare equally. BVH motions use the moving root joint (the first whose ground
-position changes) and the joints and end sites below it; point-cloud models use every point.
+Everything is measured on joint positions in the *body frame*
+(:func:`~affectmotion.mocap.kinematics.body_frame`: the root's ground position subtracted, the
+heading removed), with the speeds of :mod:`affectmotion.mocap.kinematics` (walking speed, joint
+speed, per-frame change), and per 1-s window:
 
-- walking speed: the root's ground speed (file units per second);
-- joint speed: mean over joints of the body-frame joint speed (units per second);
-- per-second pose variance: in every 1-s window, the variance over frames of the body-frame
-  positions, summed over joints and axes;
-- per-frame change: the largest body-frame displacement of any joint from one frame to the next.
+- per-second pose variance: the variance over frames of the body-frame positions, summed over
+  joints and axes;
+- per-second speed: the mean walking speed, and a state's speed band from it.
 
 :func:`reference` computes these on training motions (with the body-frame range of every joint);
 :func:`stability` compares a generated motion with it.
@@ -22,86 +20,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from affectmotion.mocap.kinematics import (
+    body_frame,
+    frame_change,
+    joint_speed,
+    root_joint,
+    walking_speed,
+)
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
-from affectmotion.representation.root import heading_of_rotations, yaw_matrices
-
-
-def root_joint(motion: Motion | PointMotion) -> int:
-    """The moving root: the first joint whose ground position changes (0 for point clouds or
-    a motion where nothing moves)."""
-    if isinstance(motion, PointMotion):
-        return 0
-    _, pos = motion.skeleton.world_transforms(motion.values)
-    moving = np.ptp(pos[:, :, [0, 2]], axis=0).sum(axis=1) > 1e-9
-    return int(np.argmax(moving)) if moving.any() else 0
-
-
-def _positions_and_heading(
-    motion: Motion | PointMotion, root: int | None = None
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """World positions (F, P, 3), heading (F,) and the root point index."""
-    if isinstance(motion, PointMotion):
-        pos = motion.positions
-        from affectmotion.representation.pipeline import _find_hip_pair, _point_heading
-
-        return pos, _point_heading(pos, _find_hip_pair(motion.names)), 0
-    sk = motion.skeleton
-    rot, pos = sk.world_transforms(motion.values)
-    if root is None:
-        moving = np.ptp(pos[:, :, [0, 2]], axis=0).sum(axis=1) > 1e-9
-        root = int(np.argmax(moving)) if moving.any() else 0
-    psi = np.unwrap(heading_of_rotations(rot[:, root]))
-    if len(sk.end_parents):
-        ends = pos[:, sk.end_parents] + np.einsum(
-            "fejk,ek->fej", rot[:, sk.end_parents], sk.end_offsets
-        )
-        pos = np.concatenate([pos, ends], axis=1)
-    # the body: the moving root and everything below it (a static world anchor such as
-    # Bandai's joint_Root above the hips is not part of the figure)
-    parents = sk.point_parents(True)
-    body = [p for p in range(len(parents)) if _below(parents, p, root)]
-    return pos[:, body], psi, body.index(root)
-
-
-def _below(parents: np.ndarray, p: int, root: int) -> bool:
-    while p >= 0:
-        if p == root:
-            return True
-        p = int(parents[p])
-    return False
-
-
-def body_frame(
-    motion: Motion | PointMotion, root: int | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Body-frame positions (F, P, 3) and the root's world ground track (F, 2); ``root`` is the
-    root joint (default :func:`root_joint`)."""
-    pos, psi, root = _positions_and_heading(motion, root)
-    ground = pos[:, root][:, [0, 2]]
-    rel = pos.copy()
-    rel[..., 0] -= ground[:, None, 0]
-    rel[..., 2] -= ground[:, None, 1]
-    unyaw = np.swapaxes(yaw_matrices(psi), 1, 2)
-    return np.einsum("fij,fpj->fpi", unyaw, rel), ground
-
-
-def walking_speed(motion: Motion | PointMotion, root: int | None = None) -> np.ndarray:
-    """Root ground speed per frame step (F - 1,), units per second."""
-    _, ground = body_frame(motion, root)
-    return np.linalg.norm(np.diff(ground, axis=0), axis=1) * motion.fps
-
-
-def joint_speed(motion: Motion | PointMotion, root: int | None = None) -> np.ndarray:
-    """Mean body-frame joint speed per frame step (F - 1,), units per second."""
-    body, _ = body_frame(motion, root)
-    return np.linalg.norm(np.diff(body, axis=0), axis=2).mean(axis=1) * motion.fps
-
-
-def frame_change(motion: Motion | PointMotion, root: int | None = None) -> np.ndarray:
-    """Largest body-frame joint displacement per frame step (F - 1,), units per frame."""
-    body, _ = body_frame(motion, root)
-    return np.linalg.norm(np.diff(body, axis=0), axis=2).max(axis=1)
 
 
 def windows(n: int, size: int) -> list[slice]:

@@ -11,7 +11,8 @@ first keyframe and after the last the values are held. Every schedule the toolki
 
 Values are the public ones (valence and arousal in [-1, 1], the study's scale); values outside
 that range are allowed (extrapolation, "exaggeration"). ``schedule.values(n)`` gives the
-``(n, L)`` float32 array the sampler reads, one row per generated frame.
+``(n, L)`` float32 array the sampler reads, one row per generated frame; :func:`context_array`
+matches a schedule (or an array) to a checkpoint's context dimensions.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 
 from affectmotion.atomic import atomic_write_text
 from affectmotion.errors import ConfigError
+from affectmotion.model.checkpoint import Checkpoint
 
 DEFAULT_NAMES = ("valence", "arousal")
 
@@ -236,3 +238,37 @@ def read_schedule(path: str | Path) -> Schedule:
     if not frames:
         raise ConfigError(f"{path}: the schedule has a header but no keyframes")
     return Schedule(np.array(frames), np.array(points), tuple(header[1:]))
+
+
+def context_array(
+    checkpoint: Checkpoint, schedule: Schedule | np.ndarray, n_frames: int | None, count: int
+) -> np.ndarray:
+    """Public context ``(count, T, L)`` from a Schedule (matched to the checkpoint's context
+    names) or an array ``(T, L)`` / ``(count, T, L)``. Implied dimensions (tempo) the schedule
+    leaves out, or all of them in an array of the other dimensions only, come from their
+    tables."""
+    coding = checkpoint.context
+    names = tuple(coding.names)
+    if isinstance(schedule, Schedule):
+        given = [n for n in names if n in schedule.names or n not in coding.implied]
+        values = coding.complete(schedule.select(given).values(n_frames), given)
+    else:
+        values = np.asarray(schedule, dtype=np.float32)
+        if n_frames is not None and values.shape[-2:-1] != (n_frames,):
+            raise ConfigError(f"context array has {values.shape[-2]} frames, asked for {n_frames}")
+        if coding.implied and values.shape[-1:] == (len(coding.commanded),):
+            values = coding.complete(values, coding.commanded)
+    if values.shape[-1:] != (len(names),):
+        raise ConfigError(
+            f"the context needs {len(names)} values per frame ({', '.join(names)}), "
+            f"got shape {values.shape}"
+        )
+    if values.ndim == 2:
+        values = np.broadcast_to(values[None], (count, *values.shape))
+    if values.ndim != 3 or values.shape[0] != count:
+        raise ConfigError(f"context must be (T, L) or ({count}, T, L), got {values.shape}")
+    if values.shape[1] < 1:
+        raise ConfigError("nothing to generate: the schedule has 0 frames")
+    if not np.all(np.isfinite(values)):
+        raise ConfigError("the context contains NaN or infinity")
+    return np.ascontiguousarray(values, dtype=np.float32)

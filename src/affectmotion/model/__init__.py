@@ -4,7 +4,7 @@ Importing this package never imports PyTorch; the torch backend loads it on dema
 """
 
 from affectmotion.model.backend import Backend, get_backend, torch_available
-from affectmotion.model.baselines import CRBM, CRBMConfig, LinearAR, RepeatLast
+from affectmotion.model.baselines import LinearAR, RepeatLast
 from affectmotion.model.checkpoint import (
     FORMAT_VERSION,
     Checkpoint,
@@ -13,7 +13,16 @@ from affectmotion.model.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from affectmotion.model.fcrbm import FCRBM, CDResult, Conditioning, FCRBMConfig
+from affectmotion.model.crbm import CRBM, CRBMConfig
+from affectmotion.model.fcrbm import FCRBM, Conditioning, FCRBMConfig
+from affectmotion.model.gibbs import GibbsKernel, GibbsModel
+from affectmotion.model.protocol import (
+    CDResult,
+    ConditionalRBM,
+    FrameData,
+    Predictor,
+    SamplingKernel,
+)
 
 __all__ = [
     "CRBM",
@@ -23,10 +32,16 @@ __all__ = [
     "CDResult",
     "CRBMConfig",
     "Checkpoint",
+    "ConditionalRBM",
     "Conditioning",
     "FCRBMConfig",
+    "FrameData",
+    "GibbsKernel",
+    "GibbsModel",
     "LinearAR",
+    "Predictor",
     "RepeatLast",
+    "SamplingKernel",
     "SeedSet",
     "TrainState",
     "get_backend",

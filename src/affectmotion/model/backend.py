@@ -27,10 +27,11 @@ class Backend:
 
     name: str = "abstract"
     device: str = "cpu"
-    dtype: Any = np.dtype("float32")
+    dtype: Any = np.dtype("float32")  # a numpy or torch dtype
 
     # conversion -----------------------------------------------------------------------------
-    def asarray(self, x: Any) -> Array:
+    def asarray(self, x: Array) -> Array:
+        """``x`` (any array-like) as an array of this backend's library, device and dtype."""
         raise NotImplementedError
 
     def to_numpy(self, x: Array) -> np.ndarray:
@@ -88,7 +89,7 @@ class NumpyBackend(Backend):
     def __init__(self, dtype: str = "float32") -> None:
         self.dtype = np.dtype(dtype)
 
-    def asarray(self, x: Any) -> np.ndarray:
+    def asarray(self, x: Array) -> np.ndarray:
         return np.asarray(x, dtype=self.dtype)
 
     def to_numpy(self, x: np.ndarray) -> np.ndarray:
@@ -159,46 +160,46 @@ class TorchBackend(Backend):
         self._device = torch.device(device)
         self.dtype = {"float32": torch.float32, "float64": torch.float64}[str(dtype)]
 
-    def asarray(self, x: Any) -> Any:
+    def asarray(self, x: Array) -> Array:
         torch = self.torch
         if isinstance(x, torch.Tensor):
             return x.to(device=self._device, dtype=self.dtype)
         return torch.as_tensor(np.asarray(x), device=self._device).to(self.dtype)
 
-    def to_numpy(self, x: Any) -> np.ndarray:
+    def to_numpy(self, x: Array) -> np.ndarray:
         if isinstance(x, self.torch.Tensor):
             return x.detach().cpu().numpy()
         return np.asarray(x)
 
-    def zeros(self, shape: Sequence[int]) -> Any:
+    def zeros(self, shape: Sequence[int]) -> Array:
         return self.torch.zeros(tuple(shape), dtype=self.dtype, device=self._device)
 
-    def copy(self, x: Any) -> Any:
+    def copy(self, x: Array) -> Array:
         return self.asarray(x).clone()
 
-    def sigmoid(self, x: Any) -> Any:
+    def sigmoid(self, x: Array) -> Array:
         return self.torch.sigmoid(x)
 
-    def softplus(self, x: Any) -> Any:
+    def softplus(self, x: Array) -> Array:
         # log(1 + e^x) without overflow, the same formula as np.logaddexp(0, x)
         return self.torch.clamp(x, min=0) + self.torch.log1p(self.torch.exp(-self.torch.abs(x)))
 
-    def sum(self, x: Any, axis: int | None = None) -> Any:
+    def sum(self, x: Array, axis: int | None = None) -> Array:
         return x.sum() if axis is None else x.sum(dim=axis)
 
-    def concat(self, xs: Sequence[Any], axis: int = 0) -> Any:
+    def concat(self, xs: Sequence[Array], axis: int = 0) -> Array:
         return self.torch.cat(list(xs), dim=axis)
 
-    def contiguous(self, x: Any) -> Any:
+    def contiguous(self, x: Array) -> Array:
         return x.contiguous()
 
-    def greater(self, x: Any, y: Any) -> Any:
+    def greater(self, x: Array, y: Array) -> Array:
         return (x > y).to(self.dtype)
 
-    def axpy(self, a: float, x: Any, y: Any, scratch: Any = None) -> None:
+    def axpy(self, a: float, x: Array, y: Array, scratch: Array | None = None) -> None:
         y.add_(x, alpha=a)
 
-    def all_finite(self, x: Any) -> bool:
+    def all_finite(self, x: Array) -> bool:
         return bool(self.torch.isfinite(x).all().item())
 
 

@@ -28,6 +28,8 @@ from affectmotion.affect import ContextCoding
 from affectmotion.atomic import atomic_write_bytes
 from affectmotion.errors import CheckpointError
 from affectmotion.model.backend import Backend
+from affectmotion.model.crbm import CRBM, CRBMConfig
+from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
 
 FORMAT = "affectmotion-checkpoint"
 FORMAT_VERSION = 1
@@ -116,14 +118,13 @@ class Checkpoint:
 
 
 # -- models ----------------------------------------------------------------------------------
-def _model_classes(kind: str) -> tuple[type, type]:
+def _model_classes(
+    kind: str,
+) -> tuple[type[FCRBM] | type[CRBM], type[FCRBMConfig] | type[CRBMConfig]]:
+    """The model and config classes of a checkpoint's model kind ("fcrbm", "crbm")."""
     if kind == "fcrbm":
-        from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
-
         return FCRBM, FCRBMConfig
     if kind == "crbm":
-        from affectmotion.model.baselines import CRBM, CRBMConfig
-
         return CRBM, CRBMConfig
     raise CheckpointError(f"unknown model kind {kind!r}")
 

@@ -1,41 +1,56 @@
-"""The Factored Conditional RBM (Taylor & Hinton 2009, shared feature-factor variant).
+"""The Factored Conditional RBM (Taylor & Hinton 2009, shared feature-factor variant): its
+equations, CD-k statistics and the fast batched Gibbs kernel that generation runs.
 
-Symbols as in DESIGN.md. Per frame: ``v`` current frame (D, standardised), ``p`` the past
-``[v(t-N) ... v(t-1)]`` oldest first (N*D), ``h`` binary hiddens (H), ``z`` context (L, the
-model coding value + 2), features ``y = z`` or ``y = z R``. Every array here is a batch: one
-row per frame.
+Symbols as in the FCRBM equations in docs/architecture.md. Per frame: ``v`` current frame (D,
+standardised), ``p`` the past ``[v(t-N) ... v(t-1)]`` oldest first (N*D), ``h`` binary hiddens
+(H), ``z`` context (L, the model coding value + 2), features ``y = z`` or ``y = z R``. Every
+array here is a batch: one row per frame.
 
 Parameters: ``Wv`` (D, F), ``Wh`` (H, F), ``Wy`` (Fy, F) shared by the three factored
 interactions, ``Ap`` (N*D, F), ``Av`` (D, F), ``Bp`` (N*D, F), ``Bh`` (H, F), biases ``a`` (D),
 ``b`` (H), optional ``R`` (L, Fy).
 
-    yF    = y Wy
-    a_hat = a + ((p Ap) * yF) Av^T
-    b_hat = b + ((p Bp) * yF) Bh^T
-    E     = 1/2 |v - a_hat|^2 - b_hat . h - sum_f (v Wv)_f (h Wh)_f yF_f
-    P(h=1 | v, p, y) = sigmoid(b_hat + ((v Wv) * yF) Wh^T)
-    E[v | h, p, y]   = a_hat + ((h Wh) * yF) Wv^T
-    F(v)  = 1/2 |v - a_hat|^2 - sum_j softplus(b_hat + ((v Wv) * yF) Wh^T)_j
+    yF    = y Wy                                              FCRBM.condition
+    a_hat = a + ((p Ap) * yF) Av^T                            FCRBM.condition
+    b_hat = b + ((p Bp) * yF) Bh^T                            FCRBM.condition
+    E     = 1/2 |v - a_hat|^2 - b_hat . h - sum_f (v Wv)_f (h Wh)_f yF_f       FCRBM.energy
+    P(h=1 | v, p, y) = sigmoid(b_hat + ((v Wv) * yF) Wh^T)    FCRBM.hidden_probs
+    E[v | h, p, y]   = a_hat + ((h Wh) * yF) Wv^T             FCRBM.visible_mean
+    F(v)  = 1/2 |v - a_hat|^2 - sum_j softplus(b_hat + ((v Wv) * yF) Wh^T)_j   FCRBM.free_energy
 
 The statistics of CD-k are ``-dE/dtheta`` (summed over the batch) at the data with the hidden
-probabilities, minus the same at the end of the chain.
+probabilities, minus the same at the end of the chain (:meth:`FCRBM.phase_statistics`,
+:meth:`FCRBM.cd_statistics`).
+
+Generation (:meth:`FCRBM.sampling_kernel`) runs the steps of
+:mod:`affectmotion.model.gibbs` with :class:`FCRBMKernel` on NumPy float32. It uses that the
+gated weights are linear in the context: with ``yF = z G`` (``G = Wy``, or ``R Wy``),
+``((v Wv) * yF) Wh^T = v M(z)`` where ``M(z) = sum_l z_l M_l`` and ``M_l = (Wv * G_l) Wh^T``
+(D x H) are precomputed once. When every stream has the same context (one agent, a crowd in
+one state) a Gibbs half-step is one ``(B, D) x (D, H)`` product instead of two products
+through the F factors; with per-stream contexts the scaling by ``z`` moves onto the D-sized
+side (while ``L D H <= (D + H) F``; beyond, the products go through the factors).
+``sigmoid(x) > u`` is evaluated as ``x > log(u / (1 - u))`` with the hidden bias folded into the
+threshold, so a Gibbs step is two matrix products and one comparison. The same numbers up to
+float rounding as the plain :class:`~affectmotion.model.gibbs.GibbsKernel` over
+``condition``/``hidden_probs``/``visible_mean``, which other backends (PyTorch) use.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from affectmotion.model.backend import Array, Backend, get_backend
+from affectmotion.model.backend import Array
+from affectmotion.model.gibbs import DictConfig, GibbsModel
+from affectmotion.model.protocol import CDResult, SamplingKernel
 
-WEIGHT_INIT_STD = 0.01
+_F32 = np.float32
 
 
 @dataclass(frozen=True)
-class FCRBMConfig:
+class FCRBMConfig(DictConfig):
     """Sizes of an FCRBM. ``n_features`` (Fy) is ``n_context`` unless ``learn_R``."""
 
     n_visible: int  # D
@@ -76,13 +91,6 @@ class FCRBMConfig:
             shapes["R"] = (L, self.Fy)
         return shapes
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: Mapping) -> FCRBMConfig:
-        return cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
-
 
 @dataclass
 class Conditioning:
@@ -96,179 +104,14 @@ class Conditioning:
     b_hat: Array  # (B, H) dynamic hidden bias
 
 
-@dataclass
-class CDResult:
-    """Output of one CD-k pass on a batch."""
-
-    stats: dict[str, Array]  # positive minus negative statistics, summed over the batch
-    v_neg: Array  # (B, D) the mean-field visibles at the end of the chain
-    h_neg: Array  # (B, H) hidden probabilities at the end of the chain
-    recon_error: float  # mean over batch and dims of (v - v_1)^2 after the first step
-
-
-def _as_past(past: np.ndarray, order: int, n_visible: int) -> np.ndarray:
-    past = np.asarray(past, dtype=np.float32)
-    if past.ndim == 2 and past.shape[1] == order * n_visible:
-        return past
-    if past.ndim == 3 and past.shape[1:] == (order, n_visible):
-        return past.reshape(past.shape[0], order * n_visible)
-    raise ValueError(
-        f"past must be (B, {order}, {n_visible}) or (B, {order * n_visible}), got {past.shape}"
-    )
-
-
-def roll_out(
-    predict_next: Callable[[np.ndarray, np.ndarray], np.ndarray],
-    order: int,
-    seed: np.ndarray,
-    context: np.ndarray,
-) -> np.ndarray:
-    """Generate frame after frame: seed ``(N, D)`` or ``(B, N, D)``, context ``(T, L)`` or
-    ``(B, T, L)`` (model coding) -> ``(T, D)`` or ``(B, T, D)`` new frames (seed not included)."""
-    seed = np.asarray(seed, dtype=np.float32)
-    context = np.asarray(context, dtype=np.float32)
-    single = seed.ndim == 2
-    if single:
-        seed = seed[None]
-    if seed.ndim != 3 or seed.shape[1] < order:
-        raise ValueError(f"seed must be (N, D) or (B, N, D) with N >= {order}, got {seed.shape}")
-    B, _, D = seed.shape
-    if context.ndim == 2:
-        context = np.broadcast_to(context, (B, *context.shape))
-    if context.ndim != 3 or context.shape[0] != B:
-        raise ValueError(f"context must be (T, L) or ({B}, T, L), got {context.shape}")
-    T = context.shape[1]
-    frames = np.empty((B, order + T, D), dtype=np.float32)
-    frames[:, :order] = seed[:, -order:]
-    for t in range(T):
-        frames[:, order + t] = predict_next(frames[:, t : t + order], context[:, t])
-    out = frames[:, order:]
-    return out[0] if single else out
-
-
-class GibbsModel:
-    """Shared generation for conditional RBMs with Gaussian visibles: subclasses define
-    ``condition``, ``hidden_probs``, ``visible_mean``, ``order``, ``n_visible`` and ``xp``."""
-
-    xp: Backend
-    order: int
-    n_visible: int
-    n_hidden: int
-    params: dict[str, Array]
-    config: Any  # a config with ``param_shapes()``; the constructor is (config, params, backend)
-
-    # -- conversion (shared by every parameterised model) ---------------------------------------
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        """Parameters as float32 NumPy arrays (copies)."""
-        return {k: np.array(self.xp.to_numpy(v), dtype=np.float32) for k, v in self.params.items()}
-
-    @classmethod
-    def from_arrays(
-        cls, config: Any, arrays: Mapping[str, np.ndarray], backend: Backend | None = None
-    ) -> Any:
-        return cls(config, {k: arrays[k] for k in config.param_shapes()}, backend)
-
-    def to(self, backend: Backend) -> Any:
-        """The same parameters on another backend (a copy)."""
-        return type(self).from_arrays(self.config, self.to_arrays(), backend)
-
-    def weight_norms(self) -> dict[str, float]:
-        """Frobenius norm of every parameter (inf/nan once training has diverged)."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            return {k: float(np.linalg.norm(v)) for k, v in self.to_arrays().items()}
-
-    def condition(self, p: Array, z: Array) -> Conditioning:
-        raise NotImplementedError
-
-    def hidden_probs(self, v: Array, c: Conditioning) -> Array:
-        raise NotImplementedError
-
-    def visible_mean(self, h: Array, c: Conditioning) -> Array:
-        raise NotImplementedError
-
-    def predict_next(
-        self,
-        past: np.ndarray,
-        z: np.ndarray,
-        rng: np.random.Generator,
-        n_gibbs: int = 30,
-        init_noise: float = 0.05,
-    ) -> np.ndarray:
-        """One new frame per row: start from the last past frame plus noise, ``n_gibbs``
-        alternating Gibbs steps with the dynamic biases fixed, then a mean-field step.
-        ``past`` is (B, N, D) or (B, N*D), ``z`` (B, L) or (L,) in the model coding."""
-        xp = self.xp
-        p_np = _as_past(past, self.order, self.n_visible)
-        B = p_np.shape[0]
-        z_np = np.broadcast_to(np.asarray(z, dtype=np.float32), (B, np.shape(z)[-1]))
-        c = self.condition(xp.asarray(p_np), xp.asarray(z_np))
-        start = p_np[:, -self.n_visible :]
-        noise = rng.standard_normal(start.shape, dtype=np.float32) * np.float32(init_noise)
-        v = xp.asarray(start + noise)
-        if n_gibbs > 0:
-            u = xp.asarray(rng.random((n_gibbs, B, self.n_hidden), dtype=np.float32))
-        for i in range(n_gibbs):
-            h = xp.greater(self.hidden_probs(v, c), u[i])
-            v = self.visible_mean(h, c)
-        v = self.visible_mean(self.hidden_probs(v, c), c)
-        return xp.to_numpy(v).astype(np.float32, copy=False)
-
-    def generate(
-        self,
-        seed: np.ndarray,
-        context: np.ndarray,
-        rng: np.random.Generator,
-        n_gibbs: int = 30,
-        init_noise: float = 0.05,
-    ) -> np.ndarray:
-        """Free run: seed ``(N, D)``/(B, N, D), context per new frame ``(T, L)``/(B, T, L)."""
-        return roll_out(
-            lambda past, z: self.predict_next(past, z, rng, n_gibbs, init_noise),
-            self.order,
-            seed,
-            context,
-        )
-
-
-class FCRBM(GibbsModel):
-    """An FCRBM: ``params`` maps the names in :meth:`FCRBMConfig.param_shapes` to arrays."""
+class FCRBM(GibbsModel[Conditioning]):
+    """An FCRBM: ``params`` maps the names in :meth:`FCRBMConfig.param_shapes` to arrays;
+    ``FCRBM.init(config, rng)`` starts training (weights 0.01 * N(0, 1), R included)."""
 
     kind = "fcrbm"
-    BIASES = ("a", "b")  # no weight decay
-    AUTOREGRESSIVE = ("Ap", "Av", "R")  # the slower learning rate
-
-    def __init__(
-        self, config: FCRBMConfig, params: Mapping[str, Array], backend: Backend | None = None
-    ) -> None:
-        self.config = config
-        self.xp = get_backend(backend)
-        shapes = config.param_shapes()
-        if set(params) != set(shapes):
-            raise ValueError(f"parameters {sorted(params)} do not match {sorted(shapes)}")
-        self.params: dict[str, Array] = {}
-        for name, shape in shapes.items():
-            x = self.xp.copy(params[name])  # training updates it in place
-            if tuple(x.shape) != shape:
-                raise ValueError(f"parameter {name} has shape {tuple(x.shape)}, expected {shape}")
-            self.params[name] = x
-        self.order = config.order
-        self.n_visible = config.n_visible
-        self.n_hidden = config.n_hidden
-
-    @classmethod
-    def init(
-        cls, config: FCRBMConfig, rng: np.random.Generator, backend: Backend | None = None
-    ) -> FCRBM:
-        """Weights (R included) 0.01 * N(0, 1), biases 0, as in Taylor's code."""
-        params = {}
-        for name, shape in config.param_shapes().items():
-            if name in cls.BIASES:
-                params[name] = np.zeros(shape, dtype=np.float32)
-            else:
-                params[name] = np.float32(WEIGHT_INIT_STD) * rng.standard_normal(
-                    shape, dtype=np.float32
-                )
-        return cls(config, params, backend)
+    BIASES: tuple[str, ...] = ("a", "b")  # no weight decay
+    AUTOREGRESSIVE: tuple[str, ...] = ("Ap", "Av", "R")  # the slower learning rate
+    config: FCRBMConfig
 
     # -- the equations ------------------------------------------------------------------------
     def features(self, z: Array) -> Array:
@@ -405,5 +248,130 @@ class FCRBM(GibbsModel):
             stats["R"] = z.T @ (gyF @ P["Wy"].T)
         return CDResult(stats=stats, v_neg=vk, h_neg=hk, recon_error=recon)
 
-    def config_dict(self) -> dict:
-        return self.config.to_dict()
+    # -- generation -----------------------------------------------------------------------------
+    def sampling_kernel(self, n_gibbs: int, init_noise: float, fast: bool = True) -> SamplingKernel:
+        """:class:`FCRBMKernel` on NumPy float32 (unless ``fast=False``), else the plain
+        :class:`~affectmotion.model.gibbs.GibbsKernel`."""
+        xp = self.xp
+        if fast and xp.name == "numpy" and np.dtype(xp.dtype) == np.float32:
+            return FCRBMKernel(self, n_gibbs, init_noise)
+        return super().sampling_kernel(n_gibbs, init_noise, fast)
+
+
+class FCRBMKernel:
+    """The FCRBM's generation step on NumPy float32 with the context-linear precomputation (see
+    the module doc); the parameters are copied when the kernel is made."""
+
+    def __init__(self, model: FCRBM, n_gibbs: int, init_noise: float) -> None:
+        P = model.to_arrays()
+        cfg = model.config
+        self.D, self.H, self.F, self.N = cfg.n_visible, cfg.n_hidden, cfg.n_factors, cfg.order
+        self.L = cfg.n_context
+        self.n_gibbs, self.init_noise = int(n_gibbs), _F32(init_noise)
+        G = P["R"] @ P["Wy"] if cfg.learn_R else P["Wy"]  # (L, F): yF = z G
+        self.G = np.ascontiguousarray(G, _F32)
+        self.Wv, self.Wh = P["Wv"], P["Wh"]
+        self.ApBp = np.ascontiguousarray(np.concatenate([P["Ap"], P["Bp"]], axis=1))
+        self.Av, self.Bh, self.a, self.b = P["Av"], P["Bh"], P["a"], P["b"]
+        D, H, F, L = self.D, self.H, self.F, self.L
+        # M_l = (Wv * G_l) Wh^T, stacked (L, D, H)
+        self.Ms = np.ascontiguousarray(
+            np.einsum("df,lf,hf->ldh", self.Wv, self.G, self.Wh, optimize=True), _F32
+        )
+        self.M_in = self.Ms.reshape(L * D, H)  # rows: [z_1 v, z_2 v, ...] side
+        self.M_out = np.ascontiguousarray(self.Ms.transpose(2, 0, 1).reshape(H, L * D))
+        self.linear_ok = L * D * H <= (D + H) * F
+        self._M_cache: dict[bytes, np.ndarray] = {}
+
+    def _shared_M(self, z: np.ndarray) -> np.ndarray:
+        key = z.tobytes()
+        M = self._M_cache.get(key)
+        if M is None:
+            if len(self._M_cache) >= 64:
+                self._M_cache.clear()
+            M = (z @ self.Ms.reshape(self.L, -1)).reshape(self.D, self.H)
+            self._M_cache[key] = M
+        return M
+
+    def step(self, past: np.ndarray, z: np.ndarray, noise: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """See :class:`~affectmotion.model.protocol.SamplingKernel`."""
+        D, H, F, B, K = self.D, self.H, self.F, len(past), self.n_gibbs
+        # dynamic biases, once per frame
+        yF = z @ self.G
+        pAB = past @ self.ApBp
+        a_hat = self.a + (pAB[:, :F] * yF) @ self.Av.T
+        pB = pAB[:, F:]
+        pB *= yF
+        b_hat = self.b + pB @ self.Bh.T
+        # thresholds: h = 1 where x > log(u / (1 - u)) - b_hat, x = the hidden input without b
+        with np.errstate(divide="ignore"):
+            thr = np.subtract(1.0, u)
+            np.divide(u, thr, out=thr)
+            np.log(thr, out=thr)
+        thr -= b_hat[:, None, :]
+        v = past[:, -D:] + self.init_noise * noise
+        x = np.empty((B, H), _F32)
+        h = np.empty((B, H), _F32)
+
+        if B == 1 or bool(np.all(z == z[:1])):  # one context for all: v M(z)
+            M = self._shared_M(np.ascontiguousarray(z[0]))
+            MT = M.T
+            for i in range(K):
+                np.matmul(v, M, out=x)
+                np.greater(x, thr[:, i], out=h, casting="unsafe")
+                np.matmul(h, MT, out=v)
+                v += a_hat
+            np.matmul(v, M, out=x)
+            x += b_hat
+            _sigmoid(x)
+            np.matmul(x, MT, out=v)
+            v += a_hat
+            return v
+        if self.linear_ok:  # per-stream contexts: [z_1 v, ..., z_L v] M_in
+            L = self.L
+            zc = z[:, :, None]
+            V = np.empty((B, L, D), _F32)
+            Vf = V.reshape(B, L * D)
+            Y = np.empty((B, L * D), _F32)
+            Y3 = Y.reshape(B, L, D)
+
+            def visible(hh: np.ndarray) -> None:
+                np.matmul(hh, self.M_out, out=Y)
+                np.multiply(Y3, zc, out=Y3)
+                np.sum(Y3, axis=1, out=v)
+                np.add(v, a_hat, out=v)
+
+            for i in range(K):
+                np.multiply(v[:, None, :], zc, out=V)
+                np.matmul(Vf, self.M_in, out=x)
+                np.greater(x, thr[:, i], out=h, casting="unsafe")
+                visible(h)
+            np.multiply(v[:, None, :], zc, out=V)
+            np.matmul(Vf, self.M_in, out=x)
+            x += b_hat
+            _sigmoid(x)
+            visible(x)
+            return v
+        # through the F factors, gated per stream
+        Wv, Wh = self.Wv, self.Wh
+        for i in range(K):
+            np.matmul((v @ Wv) * yF, Wh.T, out=x)
+            np.greater(x, thr[:, i], out=h, casting="unsafe")
+            np.matmul((h @ Wh) * yF, Wv.T, out=v)
+            v += a_hat
+        np.matmul((v @ Wv) * yF, Wh.T, out=x)
+        x += b_hat
+        _sigmoid(x)
+        np.matmul((x @ Wh) * yF, Wv.T, out=v)
+        v += a_hat
+        return v
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    """In-place logistic function (float32): ``1 / (1 + exp(-x))``."""
+    np.negative(x, out=x)
+    with np.errstate(over="ignore"):  # exp(-x) = inf for very negative x: sigmoid 0
+        np.exp(x, out=x)
+    x += 1.0
+    np.reciprocal(x, out=x)
+    return x

@@ -7,7 +7,8 @@ remaining tilt (kept as an exponential map). Per frame ``t`` the features are th
 the heading frame of frame ``t`` (forward = +Z, side = +X), and the absolute height. Frame 0 has no
 predecessor; it repeats frame 1's deltas (so rows stay in range) and the inverse ignores them,
 placing frame 0 at the start state instead. The inverse integrates heading, then position, in
-float64, so there is no drift beyond float32 rounding of the rows.
+float64, so there is no drift beyond float32 rounding of the rows. :func:`integrate_step` is the
+same integration one frame at a time (for many trajectories at once).
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 
 @dataclass
@@ -27,25 +27,8 @@ class RootStart:
     z: float = 0.0
 
 
-def yaw_matrices(psi: np.ndarray) -> np.ndarray:
-    """``(F, 3, 3)`` rotations about +Y by ``psi`` radians."""
-    c, s = np.cos(psi), np.sin(psi)
-    m = np.zeros((len(psi), 3, 3))
-    m[:, 0, 0] = c
-    m[:, 0, 2] = s
-    m[:, 1, 1] = 1.0
-    m[:, 2, 0] = -s
-    m[:, 2, 2] = c
-    return m
-
-
-def heading_of_rotations(mats: np.ndarray) -> np.ndarray:
-    """Heading (twist about Y, radians) of ``(F, 3, 3)`` rotations."""
-    q = Rotation.from_matrix(mats).as_quat()
-    return 2.0 * np.arctan2(q[:, 1], q[:, 3])
-
-
 def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi)."""
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
@@ -84,3 +67,17 @@ def integrate_ground(deltas: np.ndarray, start: RootStart) -> tuple[np.ndarray, 
     ground[:, 0] = start.x + np.cumsum(dx)
     ground[:, 1] = start.z + np.cumsum(dz)
     return psi, ground
+
+
+def integrate_step(
+    deltas: np.ndarray, psi: np.ndarray, x: np.ndarray, z: np.ndarray, move: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One frame of :func:`integrate_ground` for B trajectories: ``deltas`` (B, 3) the new
+    frame's heading change, side and forward velocity, ``psi``, ``x``, ``z`` (B,) where each
+    trajectory stands; ``move`` (B,) False keeps a trajectory where it is (its first frame).
+    Returns the new heading, x and z."""
+    psi = psi + np.where(move, deltas[:, 0], 0.0)
+    c, s = np.cos(psi), np.sin(psi)
+    x = x + np.where(move, c * deltas[:, 1] + s * deltas[:, 2], 0.0)
+    z = z + np.where(move, -s * deltas[:, 1] + c * deltas[:, 2], 0.0)
+    return psi, x, z

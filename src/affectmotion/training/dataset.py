@@ -1,5 +1,5 @@
-"""From corpus clips to training sets: labelled clips, the held-out split, the fitted
-representation, standardised rows with their context, the seed windows.
+"""From corpus clips to training sets: the TrainingSet of standardised rows, the held-out split,
+the fitted representation.
 
 Held-out split: ``holdout`` is a list of fnmatch patterns matched against clip names and groups,
 ``["none"]``, or ``["auto"]``: about every tenth group (in name order) goes to the held-out side,
@@ -11,15 +11,147 @@ A group never straddles the split.
 from __future__ import annotations
 
 import fnmatch
+import math
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+
+import numpy as np
 
 from affectmotion.affect import ContextCoding
+from affectmotion.corpus.clip import Clip
 from affectmotion.errors import ConfigError
-from affectmotion.model.checkpoint import SeedSet
-from affectmotion.training.trainer import TrainingSet
+from affectmotion.model.checkpoint import Checkpoint
+from affectmotion.representation import Representation
+from affectmotion.training.config import DataConfig, ModelConfig
+
+
+class TrainingSet:
+    """Clips of standardised rows with their context, indexed by frames that have N
+    predecessors in their own clip.
+
+    ``rows`` (T, D) float32 all clips end to end, ``z`` (T, L) float32 the model context of
+    every frame (the coding's offset applied), ``starts`` (n_clips + 1) clip boundaries,
+    ``valid`` the row indices usable as targets, ``frame_zone`` the zone index of each."""
+
+    def __init__(
+        self,
+        rows: np.ndarray,
+        z: np.ndarray,
+        starts: np.ndarray,
+        names: Sequence[str],
+        zones: Sequence[str | None],
+        order: int,
+        coding: ContextCoding,
+    ) -> None:
+        self.rows = np.ascontiguousarray(rows, dtype=np.float32)
+        self.z = np.ascontiguousarray(z, dtype=np.float32)
+        self.starts = np.asarray(starts, dtype=np.int64)
+        self.names = list(names)
+        self.zones = [None if zn is None else str(zn) for zn in zones]
+        self.order = int(order)
+        self.coding = coding
+        if self.rows.ndim != 2 or self.z.shape != (len(self.rows), coding.n_inputs):
+            raise ValueError("rows must be (T, D) and z (T, L)")
+        valid, clip_of = [], []
+        for i in range(len(self.names)):
+            s, e = int(self.starts[i]), int(self.starts[i + 1])
+            if e - s > self.order:
+                valid.append(np.arange(s + self.order, e))
+                clip_of.append(np.full(e - s - self.order, i))
+        self.valid = np.concatenate(valid) if valid else np.zeros(0, dtype=np.int64)
+        self.clip_of = np.concatenate(clip_of) if clip_of else np.zeros(0, dtype=np.int64)
+        self.zone_names = sorted({zn or "-" for zn in self.zones})
+        zone_index = {zn: i for i, zn in enumerate(self.zone_names)}
+        clip_zone = np.array([zone_index[zn or "-"] for zn in self.zones], dtype=np.int64)
+        self.frame_zone = clip_zone[self.clip_of] if len(self.clip_of) else self.clip_of
+        self._offsets = np.arange(-self.order, 0)
+
+    @classmethod
+    def from_clips(
+        cls,
+        clips: Sequence[tuple[np.ndarray, np.ndarray]],
+        names: Sequence[str] | None = None,
+        order: int = ModelConfig.order,
+        zones: Sequence[str | None] | None = None,
+        coding: ContextCoding | None = None,
+    ) -> TrainingSet:
+        """``clips``: (rows (F_i, D), context (L,) or (F_i, L)) with the context in PUBLIC
+        values (valence, arousal in [-1, 1]); the coding adds its offset."""
+        if not clips:
+            raise ValueError("no training clips")
+        L = int(np.asarray(clips[0][1]).shape[-1])
+        coding = coding or ContextCoding(names=tuple(f"c{i}" for i in range(L)))
+        names = list(names) if names is not None else [f"clip{i}" for i in range(len(clips))]
+        zones = list(zones) if zones is not None else [None] * len(clips)
+        if not (len(names) == len(zones) == len(clips)):
+            raise ValueError("one name and one zone per clip")
+        rows, zs, starts = [], [], [0]
+        D = None
+        for (r, c), name in zip(clips, names, strict=True):
+            r = np.asarray(r, dtype=np.float32)
+            if r.ndim != 2 or (D is not None and r.shape[1] != D):
+                raise ValueError(f"clip {name}: rows of shape {r.shape}, expected (F, {D})")
+            D = r.shape[1]
+            c = np.asarray(c, dtype=np.float32)
+            c = np.broadcast_to(c, (len(r), coding.n_dims)) if c.ndim == 1 else c
+            if c.shape != (len(r), coding.n_dims):
+                raise ValueError(f"clip {name}: context of shape {c.shape} for {len(r)} frames")
+            rows.append(r)
+            zs.append(coding.encode(c))
+            starts.append(starts[-1] + len(r))
+        rows_all, z_all = np.concatenate(rows), np.concatenate(zs)
+        return cls(rows_all, z_all, np.array(starts), names, zones, order, coding)
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.valid)
+
+    @property
+    def n_visible(self) -> int:
+        return self.rows.shape[1]
+
+    def clip_rows(self, i: int) -> np.ndarray:
+        return self.rows[self.starts[i] : self.starts[i + 1]]
+
+    def clip_z(self, i: int) -> np.ndarray:
+        return self.z[self.starts[i] : self.starts[i + 1]]
+
+    def batch(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Target rows ``v`` (B, D), pasts ``p`` (B, N*D, oldest first), contexts ``z`` (B, L)
+        for row indices ``idx`` (from ``valid``). Only this batch's past is materialised."""
+        idx = np.asarray(idx)
+        p = self.rows[idx[:, None] + self._offsets].reshape(len(idx), -1)
+        return self.rows[idx], p, self.z[idx]
+
+    def epoch_order(self, rng: np.random.Generator, balance: bool = False) -> np.ndarray:
+        """This epoch's target frames in random order (as many as there are valid frames).
+
+        With ``balance`` every zone gets the same share: a zone with few frames is repeated
+        (whole shuffled passes, then a partial one), a zone with many is subsampled."""
+        n = len(self.valid)
+        if not balance or len(self.zone_names) < 2:
+            return self.valid[rng.permutation(n)]
+        present = [g for g in range(len(self.zone_names)) if np.any(self.frame_zone == g)]
+        share = n // len(present)
+        parts = []
+        for g in present:
+            members = self.valid[self.frame_zone == g]
+            reps = math.ceil(share / len(members))
+            picks = np.concatenate([members[rng.permutation(len(members))] for _ in range(reps)])
+            parts.append(picks[:share])
+        out = np.concatenate(parts)
+        return out[rng.permutation(len(out))]
+
+    def zone_counts(self) -> dict[str, int]:
+        return {zn: int(np.sum(self.frame_zone == g)) for g, zn in enumerate(self.zone_names)}
+
+    def eval_indices(self, max_frames: int) -> np.ndarray:
+        """Up to ``max_frames`` valid frames spread evenly (deterministic)."""
+        if max_frames <= 0 or len(self.valid) <= max_frames:
+            return self.valid
+        pick = np.linspace(0, len(self.valid) - 1, max_frames).round().astype(np.int64)
+        return self.valid[np.unique(pick)]
 
 
 @dataclass
@@ -28,22 +160,22 @@ class PreparedData:
 
     train: TrainingSet
     heldout: TrainingSet | None
-    representation: Any
+    representation: Representation
     train_clips: list[str]
     heldout_clips: list[str]
     unlabelled: list[str] = field(default_factory=list)
 
 
-def _group(clip: Any) -> str:
+def _group(clip: Clip) -> str:
     return str(getattr(clip, "group", "") or clip.name)
 
 
-def _zone(clip: Any, coding: ContextCoding) -> str:
+def _zone(clip: Clip, coding: ContextCoding) -> str:
     z = getattr(clip, "zone", None)
     return str(z) if z else "-".join(f"{x:g}" for x in coding.values_from_labels(clip.labels))
 
 
-def auto_holdout(clips: Sequence[Any], coding: ContextCoding, every: int = 10) -> set[str]:
+def auto_holdout(clips: Sequence[Clip], coding: ContextCoding, every: int = 10) -> set[str]:
     """Names of the clips in the automatically held-out groups (see the module docstring)."""
     groups = sorted({_group(c) for c in clips})
     zone_total = Counter(_zone(c, coding) for c in clips)
@@ -64,8 +196,8 @@ def auto_holdout(clips: Sequence[Any], coding: ContextCoding, every: int = 10) -
 
 
 def split_holdout(
-    clips: Sequence[Any], holdout: Sequence[str], coding: ContextCoding
-) -> tuple[list[Any], list[Any]]:
+    clips: Sequence[Clip], holdout: Sequence[str], coding: ContextCoding
+) -> tuple[list[Clip], list[Clip]]:
     """(training clips, held-out clips) for a holdout spec (patterns, "auto" or "none")."""
     spec = [str(s) for s in holdout] or ["none"]
     if spec == ["none"]:
@@ -90,7 +222,7 @@ def split_holdout(
 
 
 def rows_of(
-    clips: Sequence[Any], representation: Any, coding: ContextCoding, order: int
+    clips: Sequence[Clip], representation: Representation, coding: ContextCoding, order: int
 ) -> TrainingSet:
     """A TrainingSet of clips transformed by a fitted representation."""
     data = [
@@ -107,11 +239,11 @@ def rows_of(
 
 
 def prepare_data(
-    clips: Sequence[Any],
+    clips: Sequence[Clip],
     coding: ContextCoding,
     order: int,
-    holdout: Sequence[str] = ("auto",),
-    representation: Any = None,
+    holdout: Sequence[str] = DataConfig.holdout,
+    representation: Representation | None = None,
 ) -> PreparedData:
     """Keep the clips that carry every context label, split off the held-out clips, fit the
     representation on the training clips (unless one is given) and transform both sides."""
@@ -124,8 +256,6 @@ def prepare_data(
         )
     train, held = split_holdout(labelled, holdout, coding)
     if representation is None:
-        from affectmotion.representation import Representation
-
         representation = Representation().fit([c.motion for c in train])
     return PreparedData(
         train=rows_of(train, representation, coding, order),
@@ -137,13 +267,18 @@ def prepare_data(
     )
 
 
-def seed_candidates(
-    train: TrainingSet, clips: Sequence[Any], data: Mapping[str, Any]
-) -> dict[str, SeedSet]:
-    """The seed windows of a training set by a run's ``[data]`` settings: ``seeds_per_zone``
-    per zone (default 16), shared equally among the values of the clip label named by
-    ``seed_balance`` (e.g. ``dataset``: each recording set seeds a zone as often; empty or
-    absent: no balance)."""
-    label = str(data.get("seed_balance", "") or "")
-    sets = {c.name: c.labels.get(label) for c in clips} if label else None
-    return train.seed_windows(int(data.get("seeds_per_zone", 16)), sets)
+def checkpoint_training_set(checkpoint: Checkpoint, clips: Sequence[Clip]) -> TrainingSet:
+    """The TrainingSet of a checkpoint's training clips among ``clips`` (all of them if it names
+    none), in its representation, coding and order."""
+    names = set(checkpoint.meta.get("train_clips", []))
+    use = [c for c in clips if not names or c.name in names]
+    if not use:
+        raise ConfigError("none of the checkpoint's training clips is in the corpus given")
+    prep = prepare_data(
+        use,
+        checkpoint.context,
+        int(checkpoint.model.order),
+        holdout=["none"],
+        representation=checkpoint.representation,
+    )
+    return prep.train

@@ -18,24 +18,26 @@ from __future__ import annotations
 import json
 import math
 import time
-import tomllib
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields, replace
-from importlib import resources
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from affectmotion.affect import ContextCoding
 from affectmotion.atomic import atomic_write_text
-from affectmotion.errors import AffectMotionError, ConfigError
-from affectmotion.model.checkpoint import Checkpoint, SeedSet, TrainState, save_checkpoint
+from affectmotion.errors import ConfigError
+from affectmotion.model.backend import Array
+from affectmotion.model.checkpoint import Checkpoint, TrainState, save_checkpoint
+from affectmotion.model.protocol import ConditionalRBM, Predictor
+from affectmotion.training.config import TrainConfig
+from affectmotion.training.dataset import TrainingSet
 
 
-class TrainingDivergedError(AffectMotionError):
-    """Training produced NaN/inf or an exploding error; the last good state was kept."""
+class TrainingDivergedError(RuntimeError):
+    """Training produced NaN/inf or an exploding error (numerical divergence, not a user error:
+    it shows a traceback); the last good state was kept."""
 
     def __init__(self, epoch: int, reason: str, checkpoint: Path | None) -> None:
         self.epoch = epoch
@@ -45,305 +47,9 @@ class TrainingDivergedError(AffectMotionError):
         super().__init__(f"training diverged in epoch {epoch}: {reason}{kept}")
 
 
-# -- configuration ---------------------------------------------------------------------------
-@dataclass
-class TrainConfig:
-    """Optimisation and bookkeeping settings (defaults: the reference settings)."""
-
-    epochs: int = 2000
-    batch_size: int = 100
-    cd_steps: int = 1
-    lr: float = 1e-2  # Wv, Wh, Wy, Bp, Bh, a, b
-    lr_autoregressive: float = 1e-3  # Ap, Av, R
-    weight_decay: float = 2e-4  # weights only
-    initial_momentum: float = 0.0
-    momentum: float = 0.9
-    momentum_epochs: int = 5  # epochs at initial_momentum
-    past_noise_std: float = 1.0
-    # beyond the paper: Gaussian noise of this std added to each window's context (in affect
-    # units), so the model also learns the states between the recorded levels (0: the paper's)
-    context_noise_std: float = 0.0
-    balance: bool = True  # every zone contributes equally to an epoch
-    checkpoint_every: int = 10  # epochs (0: only at the end)
-    checkpoint_every_batches: int = 0  # also mid-epoch (0: never)
-    eval_every: int = 1  # held-out one-step error every this many epochs (0: never)
-    eval_gibbs: int = 30
-    eval_max_frames: int = 1000
-    eval_seed: int = 20150921
-    divergence_factor: float = 20.0  # epoch error above this times the best so far -> stop
-
-    def __post_init__(self) -> None:
-        if min(self.past_noise_std, self.context_noise_std) < 0:
-            raise ConfigError(
-                f"bad training settings: past_noise_std={self.past_noise_std}, "
-                f"context_noise_std={self.context_noise_std} (both >= 0)"
-            )
-        if self.epochs < 0 or self.batch_size < 1 or self.cd_steps < 1:
-            raise ConfigError(
-                f"bad training settings: epochs={self.epochs}, batch_size={self.batch_size}, "
-                f"cd_steps={self.cd_steps}"
-            )
-
-    def momentum_at(self, epoch: int) -> float:
-        return self.initial_momentum if epoch < self.momentum_epochs else self.momentum
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: Mapping, where: str = "config") -> TrainConfig:
-        names = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - names)
-        if bad:
-            raise ConfigError(f"{where}: unknown training setting(s) {', '.join(bad)}")
-        return cls(**dict(d))
-
-
-MODEL_KEYS = ("n_hidden", "n_factors", "order", "learn_R", "n_features", "context_constant")
-DATA_KEYS = (
-    "fps",
-    "holdout",
-    "context",
-    "seeds_per_zone",
-    "seed_balance",
-    "vet_seconds",
-    "phases",
-    "time_scales",
-)
-
-
-@dataclass
-class RunConfig:
-    """A TOML config file: ``[model]`` sizes, ``[train]`` TrainConfig, ``[data]`` options."""
-
-    model: dict = field(default_factory=dict)
-    train: TrainConfig = field(default_factory=TrainConfig)
-    data: dict = field(default_factory=dict)
-
-    def to_dict(self) -> dict:
-        return {"model": dict(self.model), "train": self.train.to_dict(), "data": dict(self.data)}
-
-
-def builtin_config_path(name: str) -> Path:
-    """Path of a config shipped with the package: ``paper`` or ``small``."""
-    ref = resources.files("affectmotion").joinpath("configs", f"{name}.toml")
-    return Path(str(ref))
-
-
-def load_config(path: str | Path) -> RunConfig:
-    """Read a TOML config; ``paper`` / ``small`` name the built-in ones."""
-    p = Path(path)
-    if not p.suffix and not p.exists():
-        p = builtin_config_path(str(path))
-    try:
-        d = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{p}: no such config file") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
-    bad = sorted(set(d) - {"model", "train", "data"})
-    if bad:
-        raise ConfigError(f"{p}: unknown section(s) {', '.join(bad)} (expected model, train, data)")
-    model = dict(d.get("model", {}))
-    bad = sorted(set(model) - set(MODEL_KEYS))
-    if bad:
-        raise ConfigError(f"{p}: unknown [model] key(s) {', '.join(bad)}")
-    data = dict(d.get("data", {}))
-    bad = sorted(set(data) - set(DATA_KEYS))
-    if bad:
-        raise ConfigError(f"{p}: unknown [data] key(s) {', '.join(bad)}")
-    vet = data.get("vet_seconds", 0.0)
-    if isinstance(vet, bool) or not isinstance(vet, (int, float)) or vet < 0:
-        raise ConfigError(f"{p}: [data] vet_seconds must be seconds >= 0, got {vet!r}")
-    balance = data.get("seed_balance", "")
-    if not isinstance(balance, str):
-        raise ConfigError(f"{p}: [data] seed_balance must be a clip label name, got {balance!r}")
-    try:
-        train = TrainConfig.from_dict(d.get("train", {}), where=f"{p} [train]")
-    except TypeError as exc:
-        raise ConfigError(f"{p}: {exc}") from exc
-    return RunConfig(model=model, train=train, data=data)
-
-
-# -- data ------------------------------------------------------------------------------------
-class TrainingSet:
-    """Clips of standardised rows with their context, indexed by frames that have N
-    predecessors in their own clip.
-
-    ``rows`` (T, D) float32 all clips end to end, ``z`` (T, L) float32 the model context of
-    every frame (the coding's offset applied), ``starts`` (n_clips + 1) clip boundaries,
-    ``valid`` the row indices usable as targets, ``frame_zone`` the zone index of each."""
-
-    def __init__(
-        self,
-        rows: np.ndarray,
-        z: np.ndarray,
-        starts: np.ndarray,
-        names: Sequence[str],
-        zones: Sequence[str | None],
-        order: int,
-        coding: ContextCoding,
-    ) -> None:
-        self.rows = np.ascontiguousarray(rows, dtype=np.float32)
-        self.z = np.ascontiguousarray(z, dtype=np.float32)
-        self.starts = np.asarray(starts, dtype=np.int64)
-        self.names = list(names)
-        self.zones = [None if zn is None else str(zn) for zn in zones]
-        self.order = int(order)
-        self.coding = coding
-        if self.rows.ndim != 2 or self.z.shape != (len(self.rows), coding.n_inputs):
-            raise ValueError("rows must be (T, D) and z (T, L)")
-        valid, clip_of = [], []
-        for i in range(len(self.names)):
-            s, e = int(self.starts[i]), int(self.starts[i + 1])
-            if e - s > self.order:
-                valid.append(np.arange(s + self.order, e))
-                clip_of.append(np.full(e - s - self.order, i))
-        self.valid = np.concatenate(valid) if valid else np.zeros(0, dtype=np.int64)
-        self.clip_of = np.concatenate(clip_of) if clip_of else np.zeros(0, dtype=np.int64)
-        self.zone_names = sorted({zn or "-" for zn in self.zones})
-        zone_index = {zn: i for i, zn in enumerate(self.zone_names)}
-        clip_zone = np.array([zone_index[zn or "-"] for zn in self.zones], dtype=np.int64)
-        self.frame_zone = clip_zone[self.clip_of] if len(self.clip_of) else self.clip_of
-        self._offsets = np.arange(-self.order, 0)
-
-    @classmethod
-    def from_clips(
-        cls,
-        clips: Sequence[tuple[np.ndarray, np.ndarray]],
-        names: Sequence[str] | None = None,
-        order: int = 6,
-        zones: Sequence[str | None] | None = None,
-        coding: ContextCoding | None = None,
-    ) -> TrainingSet:
-        """``clips``: (rows (F_i, D), context (L,) or (F_i, L)) with the context in PUBLIC
-        values (valence, arousal in [-1, 1]); the coding adds its offset."""
-        if not clips:
-            raise ConfigError("no training clips")
-        L = int(np.asarray(clips[0][1]).shape[-1])
-        coding = coding or ContextCoding(names=tuple(f"c{i}" for i in range(L)))
-        names = list(names) if names is not None else [f"clip{i}" for i in range(len(clips))]
-        zones = list(zones) if zones is not None else [None] * len(clips)
-        if not (len(names) == len(zones) == len(clips)):
-            raise ValueError("one name and one zone per clip")
-        rows, zs, starts = [], [], [0]
-        D = None
-        for (r, c), name in zip(clips, names, strict=True):
-            r = np.asarray(r, dtype=np.float32)
-            if r.ndim != 2 or (D is not None and r.shape[1] != D):
-                raise ConfigError(f"clip {name}: rows of shape {r.shape}, expected (F, {D})")
-            D = r.shape[1]
-            c = np.asarray(c, dtype=np.float32)
-            c = np.broadcast_to(c, (len(r), coding.n_dims)) if c.ndim == 1 else c
-            if c.shape != (len(r), coding.n_dims):
-                raise ConfigError(f"clip {name}: context of shape {c.shape} for {len(r)} frames")
-            rows.append(r)
-            zs.append(coding.encode(c))
-            starts.append(starts[-1] + len(r))
-        rows_all, z_all = np.concatenate(rows), np.concatenate(zs)
-        return cls(rows_all, z_all, np.array(starts), names, zones, order, coding)
-
-    @property
-    def n_frames(self) -> int:
-        return len(self.valid)
-
-    @property
-    def n_visible(self) -> int:
-        return self.rows.shape[1]
-
-    def clip_rows(self, i: int) -> np.ndarray:
-        return self.rows[self.starts[i] : self.starts[i + 1]]
-
-    def clip_z(self, i: int) -> np.ndarray:
-        return self.z[self.starts[i] : self.starts[i + 1]]
-
-    def batch(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Target rows ``v`` (B, D), pasts ``p`` (B, N*D, oldest first), contexts ``z`` (B, L)
-        for row indices ``idx`` (from ``valid``). Only this batch's past is materialised."""
-        idx = np.asarray(idx)
-        p = self.rows[idx[:, None] + self._offsets].reshape(len(idx), -1)
-        return self.rows[idx], p, self.z[idx]
-
-    def epoch_order(self, rng: np.random.Generator, balance: bool = False) -> np.ndarray:
-        """This epoch's target frames in random order (as many as there are valid frames).
-
-        With ``balance`` every zone gets the same share: a zone with few frames is repeated
-        (whole shuffled passes, then a partial one), a zone with many is subsampled."""
-        n = len(self.valid)
-        if not balance or len(self.zone_names) < 2:
-            return self.valid[rng.permutation(n)]
-        present = [g for g in range(len(self.zone_names)) if np.any(self.frame_zone == g)]
-        share = n // len(present)
-        parts = []
-        for g in present:
-            members = self.valid[self.frame_zone == g]
-            reps = math.ceil(share / len(members))
-            picks = np.concatenate([members[rng.permutation(len(members))] for _ in range(reps)])
-            parts.append(picks[:share])
-        out = np.concatenate(parts)
-        return out[rng.permutation(len(out))]
-
-    def zone_counts(self) -> dict[str, int]:
-        return {zn: int(np.sum(self.frame_zone == g)) for g, zn in enumerate(self.zone_names)}
-
-    def eval_indices(self, max_frames: int) -> np.ndarray:
-        """Up to ``max_frames`` valid frames spread evenly (deterministic)."""
-        if max_frames <= 0 or len(self.valid) <= max_frames:
-            return self.valid
-        pick = np.linspace(0, len(self.valid) - 1, max_frames).round().astype(np.int64)
-        return self.valid[np.unique(pick)]
-
-    def seed_windows(
-        self, per_zone: int = 16, sets: Mapping[str, str | None] | None = None
-    ) -> dict[str, SeedSet]:
-        """Up to ``per_zone`` windows of N frames per zone, spread over that zone's clips.
-
-        ``sets`` names each clip's recording set (an actor, a dataset): a zone's windows are
-        then shared equally among its sets, each share spread over that set's clips, so a set
-        with 2 takes seeds a zone as often as one with 24. Clips not named share one set;
-        without ``sets`` the zone is one set."""
-        out: dict[str, SeedSet] = {}
-        N = self.order
-        for zn in self.zone_names:
-            clips = [i for i, z in enumerate(self.zones) if (z or "-") == zn]
-            by_set: dict[str, list[int]] = {}
-            for i in clips:
-                key = (sets or {}).get(self.names[i])
-                by_set.setdefault("" if key is None else str(key), []).append(i)
-            groups = [by_set[k] for k in sorted(by_set)]
-            chosen = []
-            for g, members in enumerate(groups):  # the remainder to the first sets
-                share = per_zone // len(groups) + (g < per_zone % len(groups))
-                chosen += self._spread_windows(members, share)
-            if not chosen:
-                continue
-            windows = np.stack([self.clip_rows(i)[s : s + N] for i, s in chosen])
-            ctx = np.stack([self.coding.decode(self.clip_z(i)[s + N - 1]) for i, s in chosen])
-            out[zn] = SeedSet(windows, ctx, [f"{self.names[i]}@{s}" for i, s in chosen])
-        return out
-
-    def _spread_windows(self, clips: list[int], n: int) -> list[tuple[int, int]]:
-        """Up to ``n`` (clip, start) windows spread evenly over ``clips`` and within each."""
-        N = self.order
-        if n <= 0:
-            return []
-        cands = []
-        for i in clips:
-            length = int(self.starts[i + 1] - self.starts[i])
-            if length >= N:
-                k = max(1, math.ceil(n / len(clips)))
-                for s in np.linspace(0, length - N, k).round().astype(int):
-                    cands.append((i, int(s)))
-        if not cands:
-            return []
-        pick = np.linspace(0, len(cands) - 1, min(n, len(cands))).round().astype(int)
-        return [cands[j] for j in dict.fromkeys(pick.tolist())]
-
-
-# -- training --------------------------------------------------------------------------------
 @dataclass
 class TrainResult:
-    model: Any
+    model: ConditionalRBM
     history: list[dict]
     epochs_done: int
     checkpoint: Path | None
@@ -376,11 +82,11 @@ def training_context(
 
 
 def one_step_error(
-    model: Any,
+    model: Predictor | ConditionalRBM,
     data: TrainingSet,
     idx: np.ndarray,
     rng: np.random.Generator,
-    n_gibbs: int = 30,
+    n_gibbs: int = TrainConfig.eval_gibbs,
     chunk: int = 2000,
 ) -> float:
     """Mean squared one-step prediction error per dimension (standardised units)."""
@@ -406,11 +112,11 @@ class Trainer:
 
     ``template`` is the checkpoint written every ``checkpoint_every`` epochs to
     ``checkpoint_path`` (its model, history and training state are filled in); ``state``
-    resumes a run; ``on_batch(trainer)`` is called after every update."""
+    resumes a run (also one saved in the middle of an epoch)."""
 
     def __init__(
         self,
-        model: Any,
+        model: ConditionalRBM,
         data: TrainingSet,
         config: TrainConfig,
         rng: np.random.Generator,
@@ -422,12 +128,11 @@ class Trainer:
         state: TrainState | None = None,
         history: Sequence[dict] = (),
         progress: bool = True,
-        on_batch: Callable[[Trainer], None] | None = None,
     ) -> None:
         if data.n_frames == 0:
             raise ConfigError(f"no training frame has {data.order} predecessors in its clip")
         if data.order != model.order or data.n_visible != model.n_visible:
-            raise ConfigError(
+            raise ValueError(
                 f"data (order {data.order}, D={data.n_visible}) does not fit the model "
                 f"(order {model.order}, D={model.n_visible})"
             )
@@ -440,7 +145,6 @@ class Trainer:
         self.template = template
         self.log_path = Path(log_path) if log_path else None
         self.progress = progress
-        self.on_batch = on_batch
         self.history: list[dict] = [dict(h) for h in history]
         self.rng = rng
         self.epoch = 0
@@ -486,19 +190,23 @@ class Trainer:
             "at": (self.epoch, self.batch),
         }
 
-    def _checkpoint(self, model: Any, state: TrainState, history: list[dict]) -> Checkpoint:
+    def _checkpoint(
+        self, model: ConditionalRBM, state: TrainState, history: list[dict]
+    ) -> Checkpoint:
         base = self.template or Checkpoint(model=model, context=self.data.coding)
         meta = {**base.meta, "history": history}
         config = {**base.config, "train": self.config.to_dict()}
         return replace(base, model=model, train_state=state, meta=meta, config=config)
 
+    def checkpoint(self) -> Checkpoint:
+        """The template filled in with the current model, history and training state."""
+        return self._checkpoint(self.model, self.train_state(), self.history)
+
     def save(self) -> Path | None:
         """Write the current state to the checkpoint path (atomically)."""
         if self.checkpoint_path is None:
             return None
-        save_checkpoint(
-            self.checkpoint_path, self._checkpoint(self.model, self.train_state(), self.history)
-        )
+        save_checkpoint(self.checkpoint_path, self.checkpoint())
         self._saved_at = (self.epoch, self.batch)
         return self.checkpoint_path
 
@@ -513,7 +221,7 @@ class Trainer:
         self._saved_at = snap["at"]
 
     # -- the loop -------------------------------------------------------------------------------
-    def _update(self, stats: Mapping[str, Any], n: int, momentum: float) -> None:
+    def _update(self, stats: Mapping[str, Array], n: int, momentum: float) -> None:
         """``velocity = momentum * velocity + lr * (stats / n - wd * W); W += velocity``,
         in place, without temporaries (the statistics' arrays are reused as scratch)."""
         wd = self.config.weight_decay
@@ -547,7 +255,7 @@ class Trainer:
 
     def _evaluate(self) -> dict:
         cfg = self.config
-        out: dict[str, Any] = {}
+        out: dict[str, float] = {}
         if self.heldout is None or not cfg.eval_every or (self.epoch + 1) % cfg.eval_every:
             return out
         rng = np.random.default_rng([cfg.eval_seed, self.epoch + 1])
@@ -599,12 +307,6 @@ class Trainer:
                     self.extra["recon_sum"] += res.recon_error * len(idx)
                     self.extra["recon_frames"] += len(idx)
                     bar.update(1)
-                    if self.on_batch is not None:
-                        self.on_batch(self)
-                    every = cfg.checkpoint_every_batches
-                    if every and self.batch % every == 0 and self.batch < n_batches:
-                        self.extra["seconds"] = time.perf_counter() - t0
-                        self.save()
                 self._end_epoch(t0, momentum, bar)
         finally:
             bar.close()

@@ -1,6 +1,7 @@
 """The rendering entry points other modules call: files or clips in, GIF/MP4/PNG out.
 
 - :func:`render_file`: a BVH or position CSV to a GIF/MP4 (follow camera) or PNG (frame strip);
+- :func:`render_files`: several of them side by side (what ``affectmotion render`` calls);
 - :func:`render_clips`: several :class:`RenderClip` side by side in one GIF/MP4/PNG;
 - :func:`render_strip` (from :mod:`affectmotion.apps.render.strip`): one clip's frame strip;
 - :func:`load_render_clip`: read a motion file into a :class:`RenderClip`.
@@ -8,8 +9,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+
+from PIL import Image
 
 from affectmotion.apps.render.clip import RenderClip
 from affectmotion.apps.render.draw import FrameRenderer, Style
@@ -20,7 +24,8 @@ from affectmotion.apps.render.grid import (
     parse_size,
     strip_grid,
 )
-from affectmotion.apps.render.strip import LabelsLike, render_strip, slice_labels
+from affectmotion.apps.render.labels import LabelsLike, read_frame_labels, slice_labels
+from affectmotion.apps.render.strip import render_strip
 from affectmotion.apps.render.video import (
     default_fps,
     frame_indices,
@@ -30,8 +35,6 @@ from affectmotion.apps.render.video import (
 )
 from affectmotion.errors import ConfigError, MocapFormatError
 
-INPUT_SUFFIXES = (".bvh", ".csv")
-
 
 def load_render_clip(path: str | Path, title: str | None = None) -> RenderClip:
     """Read a ``.bvh`` (or a MoDa-style position ``.csv``) as a :class:`RenderClip`.
@@ -39,22 +42,10 @@ def load_render_clip(path: str | Path, title: str | None = None) -> RenderClip:
     Units and up axis are guessed (see :meth:`RenderClip.from_motion`); the title defaults to the
     file's stem.
     """
+    from affectmotion.mocap.files import read_motion
+
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in INPUT_SUFFIXES:
-        raise MocapFormatError(
-            path, f"cannot render a {suffix or 'suffix-less'} file; expected .bvh or .csv"
-        )
-    if not path.is_file():
-        raise MocapFormatError(path, "no such file")
-    if suffix == ".bvh":
-        from affectmotion.mocap.bvh import read_bvh
-
-        motion = read_bvh(path)
-    else:
-        from affectmotion.mocap.positions import read_position_csv
-
-        motion = read_position_csv(path)
+    motion = read_motion(path)
     try:
         return RenderClip.from_motion(motion, title=path.stem if title is None else title)
     except ConfigError as exc:
@@ -126,14 +117,16 @@ def render_clips(
     return write_video(out, frame, grid_r.n_frames, out_fps, progress=progress)
 
 
-def _with_caption(frame, label: str, size: tuple[int, int]):
+def _with_caption(
+    frame: Callable[[int], Image.Image], label: str, size: tuple[int, int]
+) -> Callable[[int], Image.Image]:
     from PIL import ImageDraw
 
     from affectmotion.apps.render.draw import font, text_size
 
     fnt = font(max(12, size[1] // 30))
 
-    def draw(t: int):
+    def draw(t: int) -> Image.Image:
         img = frame(t)
         d = ImageDraw.Draw(img)
         tw, th = text_size(d, label, fnt)
@@ -143,6 +136,83 @@ def _with_caption(frame, label: str, size: tuple[int, int]):
         return img
 
     return draw
+
+
+@dataclass(frozen=True)
+class Rendered:
+    """What :func:`render_files` wrote: the file, how many clips, the longest clip's frames."""
+
+    path: Path
+    n_clips: int
+    n_frames: int
+
+
+def render_files(
+    paths: Sequence[str | Path],
+    out: str | Path,
+    *,
+    titles: Sequence[str | None] | None = None,
+    labels: Sequence[LabelsLike | str | Path] | None = None,
+    start: int = 0,
+    frames: int | None = None,
+    grid: str | tuple[int, int] | None = None,
+    fps: float | None = None,
+    size: str | tuple[int, int] | None = None,
+    every: int = 16,
+    label: str | None = None,
+    view: str = "three-quarter",
+    ground: bool = True,
+    progress: bool = True,
+) -> Rendered:
+    """Render BVH or position CSV files to ``out``, the suffix picking the output: one file as
+    a frame strip (``.png``) or a follow-camera video (``.gif``/``.mp4``), several side by side
+    as :func:`render_clips` does.
+
+    ``titles`` has one title per file (None: the file's stem, "": no title); ``labels`` one
+    entry per file for frame strips: per-frame values, or a ``.npy``/``.csv`` file of them
+    (:func:`~affectmotion.apps.render.labels.read_frame_labels`); ``start``/``frames`` select a
+    frame range of every file.
+    """
+    out = Path(out)
+    kind = output_kind(out)  # a bad suffix is refused before anything is read
+    if titles is not None and len(titles) != len(paths):
+        raise ConfigError(f"--titles has {len(titles)} titles for {len(paths)} inputs")
+    if labels is not None and len(labels) != len(paths):
+        raise ConfigError(f"--labels has {len(labels)} files for {len(paths)} inputs")
+    if labels is not None and kind != "png":
+        raise ConfigError("--labels is written under frame strips: use a .png output")
+    if every < 1:
+        raise ConfigError(f"--every must be a positive number of frames, got {every}")
+    clips: list[RenderClip] = []
+    clip_labels: list[LabelsLike] = []
+    for k, path in enumerate(paths):
+        clip = load_render_clip(path, None if titles is None else titles[k])
+        lab = None if labels is None else labels[k]
+        if isinstance(lab, str | Path):
+            lab = read_frame_labels(lab, clip.n_frames)
+        if start or frames is not None:
+            clip = clip.slice(start, frames)
+            lab = slice_labels(lab, start, start + clip.n_frames)
+        clips.append(clip)
+        clip_labels.append(lab)
+    if len(clips) == 1 and kind == "png" and grid is None:
+        height = 300 if size is None else parse_size(size)[1]
+        render_strip(clips[0], out, every=every, labels=clip_labels[0], label=label, height=height)
+    else:
+        render_clips(
+            clips,
+            out,
+            grid=grid,
+            fps=fps,
+            size=size,
+            every=every,
+            label=label,
+            labels=None if labels is None else clip_labels,
+            view=view,
+            ground=ground,
+            progress=progress,
+        )
+    return Rendered(out, len(clips), max(c.n_frames for c in clips))
 
 
 def render_file(
@@ -163,14 +233,20 @@ def render_file(
     """Render a BVH or position CSV to ``out``: GIF/MP4 video or PNG frame strip by suffix.
 
     ``start``/``frames`` select a frame range of the file; ``labels`` (per frame) are written
-    under a strip's poses.
+    under a strip's poses (a video has none).
     """
-    output_kind(out)  # reject a bad suffix before reading anything
-    clip = load_render_clip(path, title)
-    if start or frames is not None:
-        clip = clip.slice(start, frames)
-        labels = slice_labels(labels, start, start + clip.n_frames)
-    if output_kind(out) == "png":
-        height = 300 if size is None else parse_size(size)[1]
-        return render_strip(clip, out, every=every, labels=labels, label=label, height=height)
-    return render_clips([clip], out, fps=fps, size=size, label=label, view=view, progress=progress)
+    strip_labels = None if labels is None or output_kind(out) != "png" else [labels]
+    return render_files(
+        [path],
+        out,
+        titles=[title],
+        labels=strip_labels,
+        start=start,
+        frames=frames,
+        fps=fps,
+        size=size,
+        every=every,
+        label=label,
+        view=view,
+        progress=progress,
+    ).path

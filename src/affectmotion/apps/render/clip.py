@@ -11,10 +11,15 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from affectmotion.errors import ConfigError
+
+if TYPE_CHECKING:
+    from affectmotion.corpus.clip import Clip
+    from affectmotion.mocap.skeleton import Motion
 
 #: Candidate file units, as units per metre: metres, inches, centimetres, millimetres.
 KNOWN_UNITS = {"m": 1.0, "in": 1.0 / 0.0254, "cm": 100.0, "mm": 1000.0}
@@ -25,6 +30,15 @@ _LEFT = re.compile(r"left|(^|[^a-z])l([^a-z]|$)")
 _RIGHT = re.compile(r"right|(^|[^a-z])r([^a-z]|$)")
 _CAMEL_LEFT = re.compile(r"^l[A-Z]")
 _CAMEL_RIGHT = re.compile(r"^r[A-Z]")
+
+
+class Points(Protocol):
+    """Joint positions with a bone graph, as a ``PointMotion`` has them (``names`` and
+    ``name`` are read when present)."""
+
+    positions: np.ndarray  # (F, P, 3)
+    parents: np.ndarray  # (P,), -1 for roots
+    fps: float
 
 
 @dataclass
@@ -98,8 +112,10 @@ class RenderClip:
         return int(self.positions.shape[1])
 
     @classmethod
-    def from_motion(cls, motion: object, title: str = "", **kwargs: object) -> RenderClip:
-        """Build a clip from a BVH ``Motion`` or a ``PointMotion`` (positions and parents).
+    def from_motion(
+        cls, motion: Motion | Points | Clip, title: str = "", **kwargs: object
+    ) -> RenderClip:
+        """Build a clip from a BVH ``Motion`` or a ``PointMotion`` (any :class:`Points`).
 
         Units are guessed from the figure's height (see :func:`guess_units_per_metre`) and the
         up axis from the body's longest per-frame extent, unless given in ``kwargs``. A corpus

@@ -43,11 +43,8 @@ class Style:
     font_size: float = 1 / 24
 
     def side_colour(self, side: int) -> RGB:
+        """The colour of a bone on side ``side`` (-1 left, 0 centre, +1 right)."""
         return self.left if side < 0 else self.right if side > 0 else self.centre
-
-    @property
-    def figure_colours(self) -> list[RGB]:
-        return [self.left, self.right, self.centre]
 
 
 @lru_cache(maxsize=16)
@@ -257,7 +254,18 @@ class FrameRenderer:
             self._fill_disc(draw, i, centre, rad, ang, f, col)
         self._fill_disc(draw, i, centre, st.fog_start, ang, f, tuple(dark.astype(int).tolist()))
 
-    def _fill_disc(self, draw, i, centre, rad, ang, f, col) -> None:
+    def _fill_disc(
+        self,
+        draw: ImageDraw.ImageDraw,
+        i: int,
+        centre: np.ndarray,
+        rad: float,
+        ang: np.ndarray,
+        f: float,
+        col: tuple[int, ...],
+    ) -> None:
+        """Fill the ground disc of radius ``rad`` around ``centre`` as camera ``i`` sees it
+        (``ang``: the polygon's angles; ``f``: the supersampled focal length)."""
         cam = self.camera
         ring = np.stack(
             [centre[0] + rad * np.cos(ang), np.zeros_like(ang), centre[2] + rad * np.sin(ang)], -1

@@ -12,11 +12,24 @@ import re
 import numpy as np
 from PIL import Image
 
+from affectmotion.apps.render.clip import RenderClip
 from affectmotion.apps.render.draw import FrameRenderer, Style
-from affectmotion.apps.render.strip import LabelsLike, strip_image
+from affectmotion.apps.render.labels import LabelsLike
+from affectmotion.apps.render.strip import strip_image
 from affectmotion.errors import ConfigError
 
 _GRID = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
+
+
+def _pair(value: str | tuple[int, int], malformed: str) -> tuple[int, int]:
+    """Two integers from ``"AxB"`` or a pair; ``malformed`` says what a bad string should be."""
+    if not isinstance(value, str):
+        a, b = (int(x) for x in value)
+        return a, b
+    m = _GRID.match(value)
+    if not m:
+        raise ConfigError(f"{malformed}, got {value!r}")
+    return int(m.group(1)), int(m.group(2))
 
 
 def parse_grid(
@@ -29,13 +42,7 @@ def parse_grid(
             return n, 1
         cols = math.ceil(math.sqrt(n))
         return math.ceil(n / cols), cols
-    if isinstance(grid, str):
-        m = _GRID.match(grid)
-        if not m:
-            raise ConfigError(f"--grid must look like RxC (e.g. 3x3), got {grid!r}")
-        rows, cols = int(m.group(1)), int(m.group(2))
-    else:
-        rows, cols = (int(x) for x in grid)
+    rows, cols = _pair(grid, "--grid must look like RxC (e.g. 3x3)")
     if rows < 1 or cols < 1:
         raise ConfigError(f"grid {rows}x{cols} needs at least one row and column")
     if rows * cols < n:
@@ -45,13 +52,7 @@ def parse_grid(
 
 def parse_size(size: str | tuple[int, int]) -> tuple[int, int]:
     """``(W, H)`` from ``"WxH"`` or a tuple; both at least 32 pixels (rounded up to even)."""
-    if isinstance(size, str):
-        m = _GRID.match(size)
-        if not m:
-            raise ConfigError(f"--size must look like WxH (e.g. 640x480), got {size!r}")
-        w, h = int(m.group(1)), int(m.group(2))
-    else:
-        w, h = (int(x) for x in size)
+    w, h = _pair(size, "--size must look like WxH (e.g. 640x480)")
     if w < 32 or h < 32 or w > 8192 or h > 8192:
         raise ConfigError(f"size {w}x{h} out of range (32..8192 pixels a side)")
     return w + w % 2, h + h % 2
@@ -110,7 +111,7 @@ class GridRenderer:
 
 
 def strip_grid(
-    clips: list,
+    clips: list[RenderClip],
     grid: tuple[int, int],
     *,
     every: int = 16,

@@ -10,7 +10,6 @@ sampled frame numbers and per-frame labels (e.g. ``v=+0.8 a=-0.5``) are written 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -19,14 +18,10 @@ from PIL import Image, ImageDraw
 
 from affectmotion.apps.render.clip import RenderClip
 from affectmotion.apps.render.draw import Style, font, text_size
+from affectmotion.apps.render.labels import LabelsLike, label_texts
 from affectmotion.apps.render.scene import look_at_basis, rotate_y, smooth_track
 from affectmotion.apps.render.video import output_kind, write_png
 from affectmotion.errors import ConfigError
-
-#: Short names for common label keys, so "valence"/"arousal" print as "v="/"a=".
-SHORT_LABELS = {"valence": "v", "arousal": "a", "dominance": "d"}
-
-LabelsLike = Mapping[str, Sequence[float] | np.ndarray] | np.ndarray | Sequence[str] | None
 
 
 @dataclass
@@ -182,55 +177,6 @@ def strip_layout(
         scale=float(scale),
         text_top=float(text_top),
     )
-
-
-def slice_labels(labels: LabelsLike, start: int, stop: int | None) -> LabelsLike:
-    """The per-frame ``labels`` of frames ``start:stop`` (any accepted form)."""
-    if labels is None:
-        return None
-    if isinstance(labels, Mapping):
-        return {k: np.asarray(v)[start:stop] for k, v in labels.items()}
-    if isinstance(labels, np.ndarray):
-        return labels[start:stop]
-    return list(labels)[start:stop]
-
-
-def label_texts(clip: RenderClip, frames: np.ndarray, labels: LabelsLike = None) -> list[str]:
-    """One caption per sampled frame, from ``labels`` or the clip's own labels.
-
-    ``labels`` may be a mapping name -> per-frame values (``valence`` prints as ``v``), a
-    ``(F,)`` or ``(F, K)`` array (two columns print as ``v``/``a``), or one string per frame.
-    """
-    if labels is None:
-        labels = clip.labels
-    if labels is None:
-        return [""] * len(frames)
-    n = clip.n_frames
-    if isinstance(labels, Mapping):
-        cols = {SHORT_LABELS.get(str(k), str(k)): np.asarray(v, float) for k, v in labels.items()}
-    elif isinstance(labels, np.ndarray) or (
-        isinstance(labels, Sequence) and labels and not isinstance(labels[0], str)
-    ):
-        arr = np.asarray(labels, dtype=np.float64)
-        if arr.ndim == 1:
-            arr = arr[:, None]
-        if arr.ndim != 2:
-            raise ConfigError(f"labels must be (frames,) or (frames, K), got shape {arr.shape}")
-        names = ["v", "a"] if arr.shape[1] == 2 else [f"l{i}" for i in range(arr.shape[1])]
-        if arr.shape[1] == 1:
-            names = ["l"]
-        cols = {nm: arr[:, i] for i, nm in enumerate(names)}
-    else:
-        texts = [str(t) for t in labels]
-        if len(texts) != n:
-            raise ConfigError(f"{len(texts)} label strings for a {n}-frame clip")
-        return [texts[f] for f in frames]
-    for k, v in cols.items():
-        if v.shape != (n,):
-            raise ConfigError(
-                f"label {k!r} has {v.shape[0] if v.ndim else 0} values for a {n}-frame clip"
-            )
-    return [" ".join(f"{k}={cols[k][f]:+.1f}" for k in cols) for f in frames]
 
 
 def strip_image(

@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +26,9 @@ OUTPUT_SUFFIXES = VIDEO_SUFFIXES + IMAGE_SUFFIXES
 #: Output frame rate when a clip's own rate is higher than a GIF/MP4 should play (MoDa: 120).
 DEFAULT_MAX_FPS = 60.0
 DEFAULT_FALLBACK_FPS = 30.0
+
+#: Draws output frame ``k``.
+FrameFn = Callable[[int], Image.Image]
 
 
 def output_kind(out: str | Path) -> str:
@@ -63,7 +66,7 @@ def _readable(path: Path) -> None:
 
 
 @contextlib.contextmanager
-def _temp_path(out: Path):
+def _temp_path(out: Path) -> Iterator[Path]:
     """A temporary file next to ``out`` with the same suffix, renamed over ``out`` on success."""
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
@@ -80,7 +83,7 @@ def _temp_path(out: Path):
 
 def write_video(
     out: str | Path,
-    frame: Callable[[int], Image.Image],
+    frame: FrameFn,
     n_frames: int,
     fps: float,
     *,
@@ -105,13 +108,12 @@ def write_video(
     return out
 
 
-def _write_mp4(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None:
+def _write_mp4(out: Path, frame: FrameFn, n_frames: int, fps: float, bar: tqdm) -> None:
     import imageio.v2 as imageio
 
     first = frame(0)
     w, h = first.size
-    if w % 2 or h % 2:
-        raise ConfigError(f"{out}: MP4 frames need even width and height, got {w}x{h}")
+    assert not (w % 2 or h % 2), f"{out}: MP4 frames need even width and height, got {w}x{h}"
     with _temp_path(out) as tmp:
         writer = imageio.get_writer(
             str(tmp),
@@ -135,7 +137,7 @@ def _write_mp4(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None:
             writer.close()
 
 
-def _write_gif(out: Path, frame, n_frames: int, fps: float, bar: tqdm) -> None:
+def _write_gif(out: Path, frame: FrameFn, n_frames: int, fps: float, bar: tqdm) -> None:
     # One palette for the whole GIF, built from the first, middle and last frames, so colours
     # do not flicker and each frame is mapped without re-quantising.
     sample = [frame(k) for k in sorted({0, n_frames // 2, n_frames - 1})]

@@ -1,6 +1,8 @@
 """Affect labels for study clips: a label CSV, or the affect annotation implied by file names.
 
-Label CSV format (header required, one clip per row; paths relative to the CSV's folder)::
+Label CSV format (read by :func:`affectmotion.corpus.labels.read_label_rows`: header required,
+one clip per row, paths relative to the CSV's folder, a ``zone`` column may stand for the
+values)::
 
     path,valence,arousal[,source_kind][,extra columns...]
 
@@ -15,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -26,7 +27,8 @@ from affectmotion.apps.study.manifest import SOURCE_KINDS
 from affectmotion.atomic import atomic_write_text
 from affectmotion.corpus import read_annotation
 from affectmotion.corpus.builtin import BANDAI_NAME
-from affectmotion.errors import ConfigError, DataNotFoundError
+from affectmotion.corpus.labels import read_label_rows
+from affectmotion.errors import ConfigError
 
 _ZONE_RE = re.compile(r"(?:^|[_\-. ])([HNL]V[HNL]A)(?=$|[_\-. ])")
 _KIND_COLUMNS = ("source_kind", "source", "kind")
@@ -62,65 +64,28 @@ def affect_from_name(
     return None
 
 
-def _parse_level(text: str, where: str, column: str) -> float | None:
-    text = text.strip()
-    if text == "":
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise ConfigError(f"{where}: {column} {text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise ConfigError(f"{where}: {column} {text!r} is not a finite number")
-    return value
-
-
 def read_label_csv(path: str | Path) -> dict[Path, ClipLabel]:
     """Read a label CSV; keys are resolved clip paths (relative paths from the CSV's folder)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataNotFoundError(f"{path}: label file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read label file: {exc}") from exc
-    reader = csv.DictReader(io.StringIO(text))
-    header = [h.strip() for h in (reader.fieldnames or [])]
-    reader.fieldnames = header
-    for col in ("path", "valence", "arousal"):
-        if col not in header:
-            raise ConfigError(
-                f"{path}:1: label CSV needs a header with path,valence,arousal (got {header!r})"
-            )
-    kind_col = next((c for c in _KIND_COLUMNS if c in header), None)
-    extra_cols = [c for c in header if c not in ("path", "valence", "arousal", kind_col)]
     out: dict[Path, ClipLabel] = {}
-    for lineno, row in enumerate(reader, start=2):
-        where = f"{path}:{lineno}"
-        if None in row:
-            raise ConfigError(f"{where}: more fields than the header has")
-        clip = (row.get("path") or "").strip()
-        if not clip:
-            raise ConfigError(f"{where}: empty path")
+    for row in read_label_rows(path):
+        where = f"{path}:{row.line}"
+        extra = dict(row.extra)
+        kind_col = next((c for c in _KIND_COLUMNS if c in extra), None)
         kind = None
         if kind_col is not None:
-            kind = (row.get(kind_col) or "").strip().lower() or None
+            kind = extra.pop(kind_col).lower() or None
             if kind is not None and kind not in SOURCE_KINDS:
                 raise ConfigError(
                     f"{where}: {kind_col} {kind!r} is not one of {', '.join(SOURCE_KINDS)}"
                 )
-        clip_path = Path(clip)
+        clip_path = Path(row.file)
         if not clip_path.is_absolute():
             clip_path = path.parent / clip_path
         key = clip_path.resolve()
         if key in out:
-            raise ConfigError(f"{where}: {clip} is listed twice")
-        out[key] = ClipLabel(
-            valence=_parse_level(row.get("valence") or "", where, "valence"),
-            arousal=_parse_level(row.get("arousal") or "", where, "arousal"),
-            source_kind=kind,
-            extra={c: (row.get(c) or "").strip() for c in extra_cols},
-        )
+            raise ConfigError(f"{where}: {row.file} is listed twice")
+        out[key] = ClipLabel(row.valence, row.arousal, kind, extra)
     return out
 
 

@@ -27,7 +27,7 @@ from affectmotion.apps.study.manifest import (
     manifest_path,
     save_manifest,
 )
-from affectmotion.errors import AffectMotionError, ConfigError, DataNotFoundError
+from affectmotion.errors import ConfigError, DataNotFoundError
 
 CLIP_SUFFIXES = (".bvh", ".csv")
 LIST_SUFFIXES = (".txt", ".lst", ".list")
@@ -85,6 +85,21 @@ def collect_clip_paths(
     return resolved
 
 
+def study_clip_paths(
+    specs: Sequence[str | Path],
+    labels: dict[Path, ClipLabel] | None = None,
+    label_csv: str | Path | None = None,
+) -> list[Path]:
+    """The clips a study is prepared from: those ``specs`` name (:func:`collect_clip_paths`;
+    the label CSV ``label_csv`` itself is skipped), or without specs every clip ``labels``
+    (read from that CSV) lists."""
+    if not specs:
+        if not labels:
+            raise ConfigError("give --clips DIR_OR_LIST (or a --labels CSV listing the clips)")
+        return sorted(labels)
+    return collect_clip_paths(specs, exclude=[label_csv] if label_csv else [])
+
+
 def neutral_ids(n: int, rng: np.random.Generator) -> list[str]:
     """``n`` distinct random ids ``clip_XXXX`` (more digits when there are many clips)."""
     width = 4
@@ -107,12 +122,8 @@ def render_neutral(
     The renderer titles a clip with its file name by default; a study video must not show it,
     so the clip is loaded, its title blanked, and rendered with ``render_clips``.
     """
-    try:
-        from affectmotion.apps.render import load_render_clip, render_clips
-    except ImportError as exc:
-        raise ConfigError(
-            f"the renderer (affectmotion.apps.render) is not available: {exc}"
-        ) from exc
+    from affectmotion.apps.render import load_render_clip, render_clips
+
     clip = load_render_clip(path)
     clip = dataclasses.replace(clip, title="")
     if max_seconds is not None:
@@ -193,14 +204,9 @@ def prepare_study(
         if valence is None or arousal is None:
             unlabelled.append(str(path))
         video = f"{clip_id}.{video_format}"
-        try:
-            render(path, media / video, fps=fps, max_seconds=max_seconds)
-        except AffectMotionError:
-            raise
-        except Exception as exc:  # a renderer failure on one file: name the file
-            raise ConfigError(f"{path}: rendering failed: {exc}") from exc
+        render(path, media / video, fps=fps, max_seconds=max_seconds)
         if not (media / video).is_file():
-            raise ConfigError(f"{path}: the renderer wrote no {media / video}")
+            raise RuntimeError(f"{path}: the renderer wrote no {media / video}")
         entries.append(
             StudyClip(
                 clip_id=clip_id,

@@ -6,30 +6,31 @@ sends when the token came in the URL as ``?p=TOKEN``), so a reload continues whe
 off. Only files listed in the manifest (``/media/clip_XXXX.mp4``) and the page's own static
 files are served: nothing is looked up on disk from a request path. Admin endpoints (export,
 analysis) exist only when an admin token is set and need ``Authorization: Bearer TOKEN``.
+The page routes, JSON errors, security headers and the serving loop are
+:mod:`affectmotion.apps.http`'s.
 """
 
 from __future__ import annotations
 
-import asyncio
-import functools
 import hmac
 import json
 import math
 import re
 import secrets
-import signal
 import sys
-from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from aiohttp import web
 
+from affectmotion.apps import http
+from affectmotion.apps.http import error, in_thread
 from affectmotion.apps.study.manifest import MEDIA_DIR, StudyManifest, load_manifest
 from affectmotion.apps.study.report import ratings_csv
 from affectmotion.apps.study.stats import analyze
-from affectmotion.apps.study.storage import RatingRejected, StudyStore
+from affectmotion.apps.study.storage import Progress, RatingRejected, StudyStore
 from affectmotion.errors import ConfigError
 
 STATIC_DIR = Path(__file__).with_name("static")
@@ -50,51 +51,37 @@ STATUS_OF = {
     "outside_grid": 400,
     "bad_value": 400,
 }
+CONTENT_SECURITY_POLICY = (
+    "default-src 'self'; img-src 'self' data:; media-src 'self'; frame-ancestors 'none'"
+)
+#: On Ctrl-C, requests in flight (a rating being stored takes milliseconds) get this long to
+#: finish before the server stops; aiohttp's default would hold the terminal for 60 s.
+STOP_SECONDS = 5.0
 _SUSPICIOUS = re.compile(r"(\.\.|%2e|%2f|%5c|\\|%00|\x00)", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the handlers need besides the store and the manifest."""
+
+    admin_token: str | None
+    rng: np.random.Generator  # draws each participant's clip order
+    media: dict[str, Path]  # video file name -> its path; nothing else is served as media
+
 
 STORE = web.AppKey("store", StudyStore)
 MANIFEST = web.AppKey("manifest", StudyManifest)
-SETTINGS = web.AppKey("settings", dict)
-
-Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
+SETTINGS = web.AppKey("settings", Settings)
 
 
-def error(status: int, code: str, message: str) -> web.Response:
-    """A JSON error response ``{"error": code, "message": message}``."""
-    return web.json_response({"error": code, "message": message}, status=status)
-
-
-@web.middleware
-async def guard(request: web.Request, handler: Handler) -> web.StreamResponse:
-    """Refuse traversal-looking paths, oversized bodies; add security headers."""
+def refuse(request: web.Request) -> web.Response | None:
+    """Refuse traversal-looking paths and bodies announced larger than the limit."""
     if _SUSPICIOUS.search(request.raw_path.split("?", 1)[0]):
         return error(400, "bad_path", "request path contains '..', encoded separators or dots")
-    limit = request.app[SETTINGS]["max_body"]
+    limit = request.app[http.BODY_LIMIT]
     if request.content_length is not None and request.content_length > limit:
-        return error(413, "too_large", f"request body larger than {limit} bytes")
-    try:
-        response = await handler(request)
-    except web.HTTPRequestEntityTooLarge:
-        return error(413, "too_large", f"request body larger than {limit} bytes")
-    except web.HTTPException as exc:
-        if exc.status >= 400:
-            return error(exc.status, "http_error", exc.reason)
-        raise
-    response.headers.setdefault("X-Content-Type-Options", "nosniff")
-    response.headers.setdefault("Referrer-Policy", "no-referrer")
-    response.headers.setdefault(
-        "Content-Security-Policy",
-        "default-src 'self'; img-src 'self' data:; media-src 'self'; frame-ancestors 'none'",
-    )
-    if request.path.startswith("/api/"):
-        response.headers.setdefault("Cache-Control", "no-store")
-    return response
-
-
-async def _run(request: web.Request, fn: Callable[..., Any], *args: Any) -> Any:
-    """Run a blocking store call in the default thread pool."""
-    loop = asyncio.get_running_loop()
-    return await loop.run_in_executor(None, functools.partial(fn, *args))
+        return http.too_large(request)
+    return None
 
 
 def participant_token(request: web.Request) -> str | None:
@@ -110,7 +97,7 @@ def _clip_payload(manifest: StudyManifest, clip_id: str) -> dict[str, str]:
     return {"id": clip.clip_id, "url": f"/media/{clip.video}", "media": media}
 
 
-def _state(manifest: StudyManifest, progress: Any) -> dict[str, Any]:
+def _state(manifest: StudyManifest, progress: Progress) -> dict[str, Any]:
     nxt = progress.next_clip
     return {
         "total": len(progress.order),
@@ -124,13 +111,12 @@ async def read_json(request: web.Request) -> dict[str, Any] | web.Response:
     """The request's JSON object, or an error response saying what is wrong with the body."""
     if request.content_type != "application/json":
         return error(415, "not_json", "send the body as application/json")
-    limit = request.app[SETTINGS]["max_body"]
     try:
         body = await request.read()
     except web.HTTPRequestEntityTooLarge:
-        return error(413, "too_large", f"request body larger than {limit} bytes")
-    if len(body) > limit:
-        return error(413, "too_large", f"request body larger than {limit} bytes")
+        return http.too_large(request)
+    if len(body) > request.app[http.BODY_LIMIT]:
+        return http.too_large(request)
 
     def no_constants(name: str) -> float:
         raise ValueError(f"{name} is not allowed")
@@ -144,23 +130,8 @@ async def read_json(request: web.Request) -> dict[str, Any] | web.Response:
     return data
 
 
-async def index(request: web.Request) -> web.StreamResponse:
-    return web.FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
-
-
-async def static_file(request: web.Request) -> web.StreamResponse:
-    name = request.match_info["name"]
-    if name not in STATIC_FILES:
-        return error(404, "not_found", "no such file")
-    return web.FileResponse(
-        STATIC_DIR / name, headers={"Content-Type": STATIC_FILES[name], "Cache-Control": "no-cache"}
-    )
-
-
 async def media_file(request: web.Request) -> web.StreamResponse:
-    name = request.match_info["name"]
-    files: dict[str, Path] = request.app[SETTINGS]["media"]
-    path = files.get(name)
+    path = request.app[SETTINGS].media.get(request.match_info["name"])
     if path is None:
         return error(404, "not_found", "no such clip video")
     return web.FileResponse(
@@ -182,14 +153,13 @@ async def create_session(request: web.Request) -> web.StreamResponse:
     store = request.app[STORE]
     manifest = request.app[MANIFEST]
     token = participant_token(request)
-    progress = await _run(request, store.progress, token) if token else None
+    progress = await in_thread(store.progress, token) if token else None
     if progress is None:
-        rng: np.random.Generator = request.app[SETTINGS]["rng"]
+        rng = request.app[SETTINGS].rng
         order = [manifest.clips[i].clip_id for i in rng.permutation(len(manifest.clips))]
-        token = await _run(
-            request, store.create_participant, order, request.headers.get("User-Agent")
-        )
-        progress = await _run(request, store.progress, token)
+        user_agent = request.headers.get("User-Agent")
+        token = await in_thread(store.create_participant, order, user_agent)
+        progress = await in_thread(store.progress, token)
     response = web.json_response({"token": token, **_state(manifest, progress)})
     response.set_cookie(
         COOKIE, token, httponly=True, samesite="Strict", max_age=60 * 86400, path="/"
@@ -200,7 +170,7 @@ async def create_session(request: web.Request) -> web.StreamResponse:
 async def get_state(request: web.Request) -> web.StreamResponse:
     """The participant's own progress and next clip (never anyone else's ratings)."""
     token = participant_token(request)
-    progress = await _run(request, request.app[STORE].progress, token) if token else None
+    progress = await in_thread(request.app[STORE].progress, token) if token else None
     if progress is None:
         return error(403, "unknown_participant", "unknown participant; start from the first page")
     return web.json_response(_state(request.app[MANIFEST], progress))
@@ -243,8 +213,7 @@ async def post_rating(request: web.Request) -> web.StreamResponse:
         if isinstance(v, str):
             return error(400, "bad_field", v)
     try:
-        progress = await _run(
-            request,
+        progress = await in_thread(
             request.app[STORE].add_rating,
             token,
             clip_id,
@@ -259,7 +228,7 @@ async def post_rating(request: web.Request) -> web.StreamResponse:
 
 
 def _admin_ok(request: web.Request) -> bool:
-    expected = request.app[SETTINGS]["admin_token"]
+    expected = request.app[SETTINGS].admin_token
     got = request.headers.get("Authorization", "")
     if not expected or not got.startswith("Bearer "):
         return False
@@ -269,14 +238,14 @@ def _admin_ok(request: web.Request) -> bool:
 async def admin_export(request: web.Request) -> web.StreamResponse:
     if not _admin_ok(request):
         return error(401, "unauthorized", "admin token required")
-    ratings = await _run(request, request.app[STORE].ratings)
+    ratings = await in_thread(request.app[STORE].ratings)
     return web.Response(text=ratings_csv(request.app[MANIFEST], ratings), content_type="text/csv")
 
 
 async def admin_analysis(request: web.Request) -> web.StreamResponse:
     if not _admin_ok(request):
         return error(401, "unauthorized", "admin token required")
-    ratings = await _run(request, request.app[STORE].ratings)
+    ratings = await in_thread(request.app[STORE].ratings)
     return web.json_response(analyze(request.app[MANIFEST], ratings))
 
 
@@ -297,17 +266,21 @@ def create_app(
         raise ConfigError("the admin token must be at least 12 characters long")
     db = Path(db_path) if db_path is not None else study_dir / "study.sqlite"
     store = StudyStore(db, [c.clip_id for c in manifest.clips])
-    app = web.Application(middlewares=[guard], client_max_size=max_body)
+    app = http.create_app(
+        STATIC_DIR,
+        STATIC_FILES,
+        max_body=max_body,
+        content_security_policy=CONTENT_SECURITY_POLICY,
+        refuse=refuse,
+        no_store="/api/",
+    )
     app[STORE] = store
     app[MANIFEST] = manifest
-    app[SETTINGS] = {
-        "admin_token": admin_token,
-        "rng": rng if rng is not None else np.random.default_rng(),
-        "max_body": max_body,
-        "media": {c.video: (study_dir / MEDIA_DIR / c.video).resolve() for c in manifest.clips},
-    }
-    app.router.add_get("/", index)
-    app.router.add_get("/static/{name}", static_file)
+    app[SETTINGS] = Settings(
+        admin_token=admin_token,
+        rng=rng if rng is not None else np.random.default_rng(),
+        media={c.video: (study_dir / MEDIA_DIR / c.video).resolve() for c in manifest.clips},
+    )
     app.router.add_get("/media/{name}", media_file)
     app.router.add_post("/api/session", create_session)
     app.router.add_get("/api/state", get_state)
@@ -321,43 +294,6 @@ def create_app(
 
     app.on_cleanup.append(close_store)
     return app
-
-
-STOP_SECONDS = 5.0
-
-
-async def _serve(app: web.Application, host: str, port: int, admin_token: str | None) -> None:
-    # on Ctrl-C, requests in flight (a rating being stored takes milliseconds) get this long to
-    # finish before the server stops; aiohttp's default would hold the terminal for 60 s
-    runner = web.AppRunner(app, access_log=None, shutdown_timeout=STOP_SECONDS)
-    await runner.setup()
-    site = web.TCPSite(runner, host, port)
-    await site.start()
-    try:
-        bound = runner.addresses[0][1] if runner.addresses else port
-        manifest = app[MANIFEST]
-        print(f"serving study ({len(manifest.clips)} clips) on http://{host}:{bound}/", flush=True)
-        print(f"database: {app[STORE].path}", flush=True)
-        if host not in ("127.0.0.1", "localhost", "::1"):
-            print(
-                f"note: listening on {host}: anyone who can reach this address can take "
-                "part; serve over HTTPS (a reverse proxy) for a public study",
-                file=sys.stderr,
-            )
-        if admin_token:
-            print(
-                f"admin endpoints: /api/admin/ratings.csv /api/admin/analysis.json "
-                f"(Authorization: Bearer {admin_token})",
-                flush=True,
-            )
-        while True:
-            await asyncio.sleep(3600)
-    finally:
-        await runner.cleanup()
-
-
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
 
 
 def run_server(
@@ -374,10 +310,23 @@ def run_server(
     if admin_token == "random":
         admin_token = secrets.token_urlsafe(18)
     app = create_app(study_dir, db_path, admin_token=admin_token, rng=np.random.default_rng(seed))
-    signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        asyncio.run(_serve(app, host, port, admin_token))
-    except OSError as exc:
-        raise ConfigError(f"cannot listen on {host}:{port}: {exc}") from exc
-    except KeyboardInterrupt:
-        print("study server stopped", file=sys.stderr)
+
+    def ready(url: str) -> None:
+        print(f"serving study ({len(app[MANIFEST].clips)} clips) on {url}", flush=True)
+        print(f"database: {app[STORE].path}", flush=True)
+        if host not in ("127.0.0.1", "localhost", "::1"):
+            print(
+                f"note: listening on {host}: anyone who can reach this address can take "
+                "part; serve over HTTPS (a reverse proxy) for a public study",
+                file=sys.stderr,
+            )
+        if admin_token:
+            print(
+                f"admin endpoints: /api/admin/ratings.csv /api/admin/analysis.json "
+                f"(Authorization: Bearer {admin_token})",
+                flush=True,
+            )
+
+    http.serve(
+        app, host, port, ready=ready, stop_seconds=STOP_SECONDS, stopped="study server stopped"
+    )

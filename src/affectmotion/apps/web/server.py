@@ -8,7 +8,8 @@ one :class:`~affectmotion.apps.web.session.Hub` steps all of them once per tick.
 
 Nothing a client sends can take the server down: malformed messages get an ``error`` reply,
 binary messages too, a message above the hard size limit closes only that connection, and a
-client that reads too slowly loses frames (the newest are kept), never stalls the others.
+client that reads too slowly loses frames (the newest are kept), never stalls the others. The
+page routes, JSON errors, security headers and the serving loop are :mod:`affectmotion.apps.http`'s.
 """
 
 from __future__ import annotations
@@ -16,14 +17,15 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
-import sys
-from collections.abc import Awaitable, Callable
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
 from urllib.parse import unquote
 
 from aiohttp import WSMsgType, web
 
+from affectmotion.apps import http
+from affectmotion.apps.http import error, in_thread
 from affectmotion.apps.web import protocol
 from affectmotion.apps.web.figure import upload_payload
 from affectmotion.apps.web.session import Hub, HubFull, Session
@@ -42,52 +44,14 @@ MAX_UPLOAD = 64 * 1024 * 1024
 WS_HARD_LIMIT = 1024 * 1024
 #: Error replies per second a client may provoke before further ones are dropped silently.
 ERROR_REPLIES_PER_SECOND = 20
+CONTENT_SECURITY_POLICY = (
+    "default-src 'self'; connect-src 'self'; img-src 'self' data:; frame-ancestors 'none'"
+)
+#: On Ctrl-C, requests in flight get this long to finish before the server stops.
+STOP_SECONDS = 1.0
 
 HUB = web.AppKey("hub", Hub)
 UPLOADS = web.AppKey("uploads", asyncio.Semaphore)
-UPLOAD_LIMIT = web.AppKey("upload_limit", int)
-
-Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
-
-
-def error(status: int, code: str, message: str) -> web.Response:
-    """A JSON error response ``{"error": code, "message": message}``."""
-    return web.json_response({"error": code, "message": message}, status=status)
-
-
-@web.middleware
-async def guard(request: web.Request, handler: Handler) -> web.StreamResponse:
-    """JSON errors for HTTP failures, and security headers on every response."""
-    try:
-        response = await handler(request)
-    except web.HTTPRequestEntityTooLarge:
-        limit = request.app[UPLOAD_LIMIT]
-        return error(413, "too_large", f"request body larger than {limit} bytes")
-    except web.HTTPException as exc:
-        if exc.status >= 400:
-            return error(exc.status, "http_error", exc.reason)
-        raise
-    if not response.prepared:
-        response.headers.setdefault("X-Content-Type-Options", "nosniff")
-        response.headers.setdefault("Referrer-Policy", "no-referrer")
-        response.headers.setdefault(
-            "Content-Security-Policy",
-            "default-src 'self'; connect-src 'self'; img-src 'self' data:; frame-ancestors 'none'",
-        )
-    return response
-
-
-async def index(request: web.Request) -> web.StreamResponse:
-    return web.FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
-
-
-async def static_file(request: web.Request) -> web.StreamResponse:
-    name = request.match_info["name"]
-    if name not in STATIC_FILES:
-        return error(404, "not_found", "no such file")
-    return web.FileResponse(
-        STATIC_DIR / name, headers={"Content-Type": STATIC_FILES[name], "Cache-Control": "no-cache"}
-    )
 
 
 async def status(request: web.Request) -> web.StreamResponse:
@@ -101,19 +65,18 @@ async def upload_bvh(request: web.Request) -> web.StreamResponse:
     try:
         body = await request.read()
     except web.HTTPRequestEntityTooLarge:
-        limit = request.app[UPLOAD_LIMIT]
+        limit = request.app[http.BODY_LIMIT]
         return error(413, "too_large", f"{name}: the file is larger than {limit} bytes")
     if not body:
         return error(400, "empty", "the upload is empty; send the BVH file as the body")
-    loop = asyncio.get_running_loop()
     async with request.app[UPLOADS]:
         try:
-            payload = await loop.run_in_executor(None, _parse_upload, body, name)
+            payload = await in_thread(_parse_upload, body, name)
         except AffectMotionError as exc:
             return error(400, "bad_bvh", str(exc))
         except (ValueError, IndexError, MemoryError) as exc:
             return error(400, "bad_bvh", f"{name}: cannot read this file as BVH ({exc})")
-    text = await loop.run_in_executor(None, json.dumps, payload)
+    text = await in_thread(json.dumps, payload)
     return web.Response(text=text, content_type="application/json")
 
 
@@ -231,17 +194,19 @@ async def websocket(request: web.Request) -> web.StreamResponse:
 def create_app(hub: Hub, max_upload: int = MAX_UPLOAD) -> web.Application:
     """The viewer app around ``hub``; the hub's tick loop runs while the app does. BVH uploads
     above ``max_upload`` bytes are refused (413)."""
-    app = web.Application(middlewares=[guard], client_max_size=max_upload)
+    app = http.create_app(
+        STATIC_DIR,
+        STATIC_FILES,
+        max_body=max_upload,
+        content_security_policy=CONTENT_SECURITY_POLICY,
+    )
     app[HUB] = hub
     app[UPLOADS] = asyncio.Semaphore(1)
-    app[UPLOAD_LIMIT] = int(max_upload)
-    app.router.add_get("/", index)
-    app.router.add_get("/static/{name}", static_file)
     app.router.add_get("/ws", websocket)
     app.router.add_post("/api/bvh", upload_bvh)
     app.router.add_get("/api/status", status)
 
-    async def start_hub(app: web.Application) -> Any:
+    async def start_hub(app: web.Application) -> AsyncIterator[None]:
         task = asyncio.create_task(hub.run())
         yield
         hub.stop()
@@ -253,24 +218,6 @@ def create_app(hub: Hub, max_upload: int = MAX_UPLOAD) -> web.Application:
     return app
 
 
-async def _serve(app: web.Application, host: str, port: int, ready: Callable[[str], None]) -> None:
-    runner = web.AppRunner(app, access_log=None, shutdown_timeout=1.0)
-    await runner.setup()
-    site = web.TCPSite(runner, host, port)
-    try:
-        await site.start()
-    except OSError as exc:
-        await runner.cleanup()
-        raise ConfigError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
-    try:
-        bound = runner.addresses[0][1] if runner.addresses else port
-        ready(f"http://{host}:{bound}/")
-        while True:
-            await asyncio.sleep(3600)
-    finally:
-        await runner.cleanup()
-
-
 def run_server(
     hub: Hub,
     *,
@@ -278,14 +225,18 @@ def run_server(
     port: int = 8766,
     ready: Callable[[str], None] | None = None,
 ) -> None:
-    """Serve the viewer until interrupted; ``ready(url)`` is called once it listens (port 0
-    picks a free port)."""
+    """Serve the viewer until interrupted (Ctrl-C or SIGTERM); ``ready(url)`` is called once
+    it listens (port 0 picks a free port)."""
 
     def announce(url: str) -> None:
         print(f"serving the live agent on {url}", flush=True)
 
     app = create_app(hub)
-    try:
-        asyncio.run(_serve(app, host, port, ready or announce))
-    except KeyboardInterrupt:
-        print("server stopped", file=sys.stderr)
+    http.serve(
+        app,
+        host,
+        port,
+        ready=ready or announce,
+        stop_seconds=STOP_SECONDS,
+        stopped="server stopped",
+    )

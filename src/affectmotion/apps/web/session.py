@@ -31,6 +31,7 @@ from affectmotion.corpus.tempo import TEMPO
 from affectmotion.errors import ConfigError
 from affectmotion.generate.agent import Crowd
 from affectmotion.generate.sampler import DEFAULT_GIBBS, DEFAULT_GUARD
+from affectmotion.model.checkpoint import Checkpoint
 from affectmotion.representation.root import RootStart
 
 #: Frames an outbox holds for a slow reader before the oldest are dropped.
@@ -114,7 +115,6 @@ class Session:
         self.last_root: np.ndarray | None = None
         self.start = RootStart()  # where the agent (re)joins the crowd
         self.outbox = Outbox()
-        self.connected_at = time.monotonic()
 
     def set_affect(self, valence: float, arousal: float) -> None:
         self.target[:] = (protocol.clamp(valence), protocol.clamp(arousal))
@@ -157,7 +157,7 @@ class Hub:
 
     def __init__(
         self,
-        checkpoint: Any,
+        checkpoint: Checkpoint,
         fps: float = 30.0,
         max_clients: int = 32,
         seed: int | None = None,
@@ -210,11 +210,8 @@ class Hub:
         zero = np.zeros(self.n_context, np.float32)
         pos = np.stack([sample.step_context(zero).positions[0] for _ in range(SAMPLE_FRAMES)])
         P = pos.shape[1]
-        if rep.kind_ == "bvh":
-            sk = rep.skeleton_
-            names, parents, root = sk.point_names(True), sk.point_parents(True), int(rep.mover_)
-        else:
-            names, parents, root = list(rep.point_names_), np.asarray(rep.point_parents_), 0
+        steps = rep.stepwise()  # what the poses' points are
+        names, parents, root = steps.point_names, steps.point_parents, steps.root_point
         if len(names) != P:  # not the layout expected: draw the points without bones
             names, parents, root = [f"p{i}" for i in range(P)], np.full(P, -1), 0
         self.n_points = P

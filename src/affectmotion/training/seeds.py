@@ -1,25 +1,32 @@
-"""Seed windows the model walks on from (beyond the paper).
+"""Seed windows: the N recorded frames generation starts from, chosen per zone, and vetted.
 
 The paper seeds generation with N recorded frames of the requested state; which frames is left
-open, and it matters where the model extrapolates. On the shipped Bandai models every window
-from the first 4 s of ``dataset-1_walk_proud_002`` (hands at the hips, head turned aside) runs
-down to a standstill at (+1.5, -1.5), while the zone's other windows walk on there for ten
-minutes. :func:`vet_seeds` runs every window of a zone for a few seconds at each probe state
-that zone seeds (the nine zone centres and the 3 x 3 grid at -1.5, 0, +1.5, each seeded by its
-nearest zone as :func:`~affectmotion.generate.sampler.nearest_zone` picks it) and keeps the
-windows whose streams pass :func:`~affectmotion.generate.quality.stability` at every one. A zone
-none of whose windows pass keeps them all, and the result says so.
+open. :func:`seed_windows` takes up to ``seeds_per_zone`` windows per zone, spread over that
+zone's clips (and, with ``seed_balance``, shared equally among the values of a clip label, so a
+recording set with 2 takes seeds a zone as often as one with 24); :func:`seed_candidates` does
+so by a run's ``[data]`` settings.
+
+Vetting (beyond the paper): which window matters where the model extrapolates. On the shipped
+Bandai models every window from the first 4 s of ``dataset-1_walk_proud_002`` (hands at the
+hips, head turned aside) runs down to a standstill at (+1.5, -1.5), while the zone's other
+windows walk on there for ten minutes. :func:`vet_seeds` runs every window of a zone for a few
+seconds at each probe state that zone seeds (the nine zone centres and the 3 x 3 grid at -1.5,
+0, +1.5, each seeded by its nearest zone as :func:`~affectmotion.generate.seeding.nearest_zone`
+picks it) and keeps the windows whose streams pass
+:func:`~affectmotion.generate.quality.stability` at every one. A zone none of whose windows pass
+keeps them all, and the result says so.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
+from affectmotion.corpus.clip import TIME_SCALE, Clip
 from affectmotion.generate import quality
 from affectmotion.generate.export import rows_to_motion
 from affectmotion.generate.sampler import (
@@ -27,14 +34,77 @@ from affectmotion.generate.sampler import (
     DEFAULT_GUARD,
     DEFAULT_INIT_NOISE,
     Sampler,
-    context_array,
-    nearest_zone,
     stream_rngs,
 )
-from affectmotion.generate.schedule import constant
-from affectmotion.model.checkpoint import SeedSet
+from affectmotion.generate.schedule import constant, context_array
+from affectmotion.generate.seeding import nearest_zone
+from affectmotion.model.checkpoint import Checkpoint, SeedSet
+from affectmotion.training.config import DataConfig
+from affectmotion.training.dataset import TrainingSet
 
-PROBE_SECONDS = 10.0
+
+# -- choosing the windows ----------------------------------------------------------------------
+def seed_windows(
+    data: TrainingSet, per_zone: int, sets: Mapping[str, str | None] | None = None
+) -> dict[str, SeedSet]:
+    """Up to ``per_zone`` windows of N frames per zone of ``data``, spread over that zone's
+    clips.
+
+    ``sets`` names each clip's recording set (an actor, a dataset): a zone's windows are
+    then shared equally among its sets, each share spread over that set's clips, so a set
+    with 2 takes seeds a zone as often as one with 24. Clips not named share one set;
+    without ``sets`` the zone is one set."""
+    out: dict[str, SeedSet] = {}
+    N = data.order
+    for zn in data.zone_names:
+        clips = [i for i, z in enumerate(data.zones) if (z or "-") == zn]
+        by_set: dict[str, list[int]] = {}
+        for i in clips:
+            key = (sets or {}).get(data.names[i])
+            by_set.setdefault("" if key is None else str(key), []).append(i)
+        groups = [by_set[k] for k in sorted(by_set)]
+        chosen = []
+        for g, members in enumerate(groups):  # the remainder to the first sets
+            share = per_zone // len(groups) + (g < per_zone % len(groups))
+            chosen += _spread_windows(data, members, share)
+        if not chosen:
+            continue
+        windows = np.stack([data.clip_rows(i)[s : s + N] for i, s in chosen])
+        ctx = np.stack([data.coding.decode(data.clip_z(i)[s + N - 1]) for i, s in chosen])
+        out[zn] = SeedSet(windows, ctx, [f"{data.names[i]}@{s}" for i, s in chosen])
+    return out
+
+
+def _spread_windows(data: TrainingSet, clips: list[int], n: int) -> list[tuple[int, int]]:
+    """Up to ``n`` (clip, start) windows spread evenly over ``clips`` and within each."""
+    N = data.order
+    if n <= 0:
+        return []
+    cands = []
+    for i in clips:
+        length = int(data.starts[i + 1] - data.starts[i])
+        if length >= N:
+            k = max(1, math.ceil(n / len(clips)))
+            for s in np.linspace(0, length - N, k).round().astype(int):
+                cands.append((i, int(s)))
+    if not cands:
+        return []
+    pick = np.linspace(0, len(cands) - 1, min(n, len(cands))).round().astype(int)
+    return [cands[j] for j in dict.fromkeys(pick.tolist())]
+
+
+def seed_candidates(
+    train: TrainingSet, clips: Sequence[Clip], data: DataConfig
+) -> dict[str, SeedSet]:
+    """The seed windows of a training set by a run's ``[data]`` settings: ``seeds_per_zone``
+    per zone, shared equally among the values of the clip label named by ``seed_balance``
+    (e.g. ``dataset``: each recording set seeds a zone as often; empty: no balance)."""
+    label = data.seed_balance
+    sets = {c.name: c.labels.get(label) for c in clips} if label else None
+    return seed_windows(train, data.seeds_per_zone, sets)
+
+
+# -- vetting them ------------------------------------------------------------------------------
 PROBE_LEVELS = ((-1.0, 0.0, 1.0), (-1.5, 0.0, 1.5))
 
 
@@ -100,23 +170,25 @@ def _state(state: tuple[float, float]) -> str:
     return f"({state[0]:+g}, {state[1]:+g})"
 
 
-def recorded_reference(clips: Sequence[Any], names: Sequence[str]) -> quality.Reference:
-    """The stability reference of the recorded clips among ``names`` (time-scaled copies left
-    out, as in the benchmarks)."""
-    from affectmotion.corpus.clip import TIME_SCALE
-
+def recorded_clips(clips: Sequence[Clip], names: Sequence[str]) -> list[Clip]:
+    """The recorded clips among ``names`` (time-scaled copies left out, as in the benchmarks)."""
     wanted = set(names)
-    motions = [c.motion for c in clips if c.name in wanted and TIME_SCALE not in c.labels]
+    return [c for c in clips if c.name in wanted and TIME_SCALE not in c.labels]
+
+
+def recorded_reference(clips: Sequence[Clip], names: Sequence[str]) -> quality.Reference:
+    """The stability reference of the :func:`recorded_clips` among ``names``."""
+    motions = [c.motion for c in recorded_clips(clips, names)]
     if not motions:
         raise ValueError("no recorded clip of the training set to take the reference from")
     return quality.reference(motions)
 
 
 def vet_seeds(
-    checkpoint: Any,
+    checkpoint: Checkpoint,
     reference: quality.Reference | None,
     candidates: Mapping[str, SeedSet] | None = None,
-    seconds: float = PROBE_SECONDS,
+    seconds: float = DataConfig.vet_seconds,
     rng: int = 0,
     n_gibbs: int = DEFAULT_GIBBS,
     guard: float | None = DEFAULT_GUARD,
@@ -173,17 +245,14 @@ def vet_seeds(
 
 
 def with_vetted_seeds(
-    checkpoint: Any,
-    clips: Sequence[Any],
+    checkpoint: Checkpoint,
+    clips: Sequence[Clip],
+    seconds: float,
     candidates: Mapping[str, SeedSet] | None = None,
-    seconds: float | None = None,
-) -> tuple[Any, Vetting]:
+) -> tuple[Checkpoint, Vetting]:
     """``checkpoint`` with the windows of ``candidates`` (default its own seeds) it walks on
-    from, tried for ``seconds`` (default its ``[data] vet_seconds``, else
-    :data:`PROBE_SECONDS`) against the recorded ``clips`` it was trained on; the record goes in
-    ``meta.seed_vetting``."""
-    if seconds is None:
-        seconds = checkpoint.config.get("data", {}).get("vet_seconds", PROBE_SECONDS)
+    from, tried for ``seconds`` (a run's ``[data] vet_seconds``) against the recorded ``clips``
+    it was trained on; the record goes in ``meta.seed_vetting``."""
     seconds = float(seconds)
     names = checkpoint.meta.get("train_clips") or [c.name for c in clips]
     reference = recorded_reference(clips, names) if seconds > 0 else None
