@@ -371,7 +371,7 @@ def quality(
         r.update(free_run_report(model, held, 300, np.random.default_rng(2)))
         res[name] = r
         if save is not None and kind != "trained":
-            from affectmotion.model.checkpoint import Checkpoint, save_checkpoint
+            from affectmotion.model.checkpoint import Checkpoint, CheckpointMeta, save_checkpoint
 
             save_checkpoint(
                 save / f"{name}.npz",
@@ -381,7 +381,7 @@ def quality(
                     seeds=seed_windows(tr, 16),
                     context=tr.coding,
                     config={"train": cfg.to_dict()},
-                    meta={"corpus": "bandai-walk"},
+                    meta=CheckpointMeta(corpus="bandai-walk"),
                 ),
             )
     print(
@@ -448,13 +448,13 @@ def main() -> int:
         from affectmotion.model.checkpoint import load_checkpoint
 
         ckpt = load_checkpoint(args.model)
-        label_like(ckpt, clips)
+        label_like(ckpt.context, ckpt.meta.tempo_scale, clips)
         trained = {f"checkpoint ({len(ckpt.history)} ep)": ckpt.model}
         prep = prepare_data(
             clips,
             ckpt.context,
             ckpt.model.order,
-            holdout=list(ckpt.meta.get("heldout_clips") or ["auto"]),
+            holdout=list(ckpt.meta.heldout_clips or ["auto"]),
             representation=ckpt.representation,
         )
         args.skip = [*args.skip, "throughput", "memory", "scaling"]

@@ -15,6 +15,7 @@ from affectmotion.errors import CheckpointError, ConfigError
 from affectmotion.model.checkpoint import (
     FORMAT_VERSION,
     Checkpoint,
+    CheckpointMeta,
     SeedSet,
     TrainState,
     checkpoint_bytes,
@@ -64,7 +65,9 @@ def make_checkpoint(real: dict, learn_R: bool = True) -> Checkpoint:
         seeds=seed_windows(data, 3),
         context=data.coding,
         config={"train": {"epochs": 9}, "seed": 4},
-        meta={"corpus": "two walks", "history": [{"epoch": 1, "recon_error": float("nan")}]},
+        meta=CheckpointMeta(
+            corpus="two walks", history=[{"epoch": 1, "recon_error": float("nan")}]
+        ),
         train_state=state,
     )
 
@@ -92,7 +95,7 @@ def test_round_trip_keeps_every_part(real: dict, tmp_path: Path) -> None:
     assert back.context == ContextCoding(("valence", "arousal"), 2.0)
     np.testing.assert_array_equal(back.encode_context([0.0, -1.0]), [2.0, 1.0])
     assert back.config == {"train": {"epochs": 9}, "seed": 4}
-    assert back.meta["corpus"] == "two walks" and np.isnan(back.history[0]["recon_error"])
+    assert back.meta.corpus == "two walks" and np.isnan(back.history[0]["recon_error"])
     # the training state, down to the random generator
     ts = back.train_state
     assert (ts.epoch, ts.batch, ts.extra) == (3, 5, {"recon_sum": 1.5, "best_recon": None})
@@ -100,6 +103,17 @@ def test_round_trip_keeps_every_part(real: dict, tmp_path: Path) -> None:
     np.testing.assert_array_equal(ts.velocity["Wv"], ck.train_state.velocity["Wv"])
     a, b = ts.make_rng(), ck.train_state.make_rng()
     np.testing.assert_array_equal(a.random(5), b.random(5))
+
+
+def test_meta_is_typed_and_keeps_keys_it_does_not_know(real: dict, tmp_path: Path) -> None:
+    ck = make_checkpoint(real)
+    ck.meta = CheckpointMeta(corpus="c", train_clips=["a"], extra={"from_a_later_version": [1]})
+    back = load_checkpoint(save_checkpoint(tmp_path / "m.npz", ck))
+    assert back.meta.train_clips == ["a"] and back.meta.heldout_zone is None
+    assert back.meta.extra == {"from_a_later_version": [1]}
+    assert back.meta.to_dict()["from_a_later_version"] == [1]
+    with pytest.raises(CheckpointError, match="meta record"):
+        CheckpointMeta.from_dict(["not", "a", "dict"], "x.npz")
 
 
 def test_context_coding_with_a_constant_unit() -> None:
@@ -216,7 +230,7 @@ def test_shipped_models_are_complete_checkpoints(name: str, epochs: int, context
 
     ck = load_checkpoint(model_path(name))
     corpus = name.removesuffix("-2000").removesuffix("-tempo")
-    assert ck.meta["corpus"] == corpus and ck.train_state is None
+    assert ck.meta.corpus == corpus and ck.train_state is None
     # its training settings are today's (resume, evaluate --holdout-zone and the CRBM baseline
     # read them back)
     cfg = stored_config(ck.config, name).train
@@ -226,4 +240,4 @@ def test_shipped_models_are_complete_checkpoints(name: str, epochs: int, context
     # a tempo model gives valence and arousal to its callers; the rest is implied
     assert ck.context.commanded == ("valence", "arousal")
     assert ck.representation.n_dims_ == ck.model.n_visible
-    assert set(ck.seeds) == set(ck.meta["zone_frames"])
+    assert set(ck.seeds) == set(ck.meta.zone_frames)

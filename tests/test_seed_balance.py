@@ -39,7 +39,7 @@ def dataset_of(source: str) -> str:
 
 def tried_sources(ck, zone: str) -> list[str]:
     """The zone's candidate windows before vetting: those kept and those it dropped."""
-    record = ck.meta["seed_vetting"]
+    record = ck.meta.seed_vetting
     gone = set() if zone in record["kept_all"] else record["dropped"].get(zone, [])
     return list(ck.seeds[zone].sources) + sorted({e.split(" at ")[0] for e in gone})
 

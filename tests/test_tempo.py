@@ -136,7 +136,7 @@ def test_a_tempo_model_keeps_its_table_and_scale(tempo_model: Path, data_root: P
     assert ck.context.commanded == ("valence", "arousal") and ck.model.config.n_context == 4
     clips = walk_clips(data_root)
     scale = add_tempo(clips)
-    assert ck.meta["tempo_scale"] == pytest.approx(scale.to_dict())
+    assert ck.meta.tempo_scale == pytest.approx(scale.to_dict())
     expected = tempo_table(clips)
     assert np.allclose(np.asarray(ck.context.implied[TEMPO].values), np.asarray(expected.values))
 
@@ -211,7 +211,7 @@ def test_a_viewer_client_sets_the_tempo_and_gives_it_back(tempo_model: Path) -> 
     mover, still = hub.join(), hub.join()
     hello = hub.hello(mover)["tempo"]
     assert (hello["lo"], hello["hi"]) == (t.lo, t.hi) and hello["value"] is None
-    assert hello["mean"] == ck.meta["tempo_scale"]["mean"]
+    assert hello["mean"] == ck.meta.tempo_scale["mean"]
     step = 1.5 / 30.0
     seen: list[float] = []
 
@@ -274,7 +274,7 @@ def test_a_tempo_run_resumes_to_the_weights_of_one_longer_run(data_root: Path, t
     ca, cb = load_checkpoint(a), load_checkpoint(b)
     for k, w in cb.model.to_arrays().items():
         np.testing.assert_array_equal(ca.model.params[k], w, err_msg=k)
-    assert ca.context == cb.context and ca.meta["tempo_scale"] == cb.meta["tempo_scale"]
+    assert ca.context == cb.context and ca.meta.tempo_scale == cb.meta.tempo_scale
 
 
 def test_a_zone_held_out_of_a_tempo_model_leaves_no_tempo_behind(
@@ -284,12 +284,12 @@ def test_a_zone_held_out_of_a_tempo_model_leaves_no_tempo_behind(
 
     ck = load_checkpoint(tempo_model)
     clips = walk_clips(data_root)
-    label_like(ck, clips)
+    label_like(ck.context, ck.meta.tempo_scale, clips)
     new = train_without_zone(ck, clips, "LVLA", np.random.default_rng(0), epochs=1)
     kept = [c for c in walk_clips(data_root) if c.labels["style"] != "sad"]
     scale = add_tempo(kept)
-    assert new.meta["tempo_scale"] == pytest.approx(scale.to_dict())
-    assert new.meta["tempo_scale"] != pytest.approx(ck.meta["tempo_scale"])
+    assert new.meta.tempo_scale == pytest.approx(scale.to_dict())
+    assert new.meta.tempo_scale != pytest.approx(ck.meta.tempo_scale)
     # LVLA's tempo is the additive fit of the other zones, not the sad takes' mean
     means = {}
     for c in kept:
@@ -298,5 +298,5 @@ def test_a_zone_held_out_of_a_tempo_model_leaves_no_tempo_behind(
     assert new.context.implied[TEMPO](-1, -1) == pytest.approx(
         max(fit(-1, -1), min(c.labels[TEMPO] for c in kept))
     )
-    assert "LVLA" not in new.meta["zone_frames"]
+    assert "LVLA" not in new.meta.zone_frames
     assert np.all(np.isfinite(generate(new, constant(-1, -1), 10, rng=0).rows))

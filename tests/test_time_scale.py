@@ -65,15 +65,15 @@ def test_the_copies_train_on_the_takes_scale_and_stay_with_their_takes(
 ) -> None:
     ck = load_checkpoint(scaled_model)
     assert ck.config["data"]["time_scales"] == [0.8, 1.2]
-    names = set(ck.meta["train_clips"])
-    held = set(ck.meta["heldout_clips"])
+    names = set(ck.meta.train_clips)
+    held = set(ck.meta.heldout_clips)
     takes = [c for c in walk_clips(data_root) if c.name not in {n.split("@")[0] for n in held}]
     assert names == {f"{c.name}{s}" for c in takes for s in ("", "@x0.8", "@x1.2")}
     assert held and all(n.split("@")[0].endswith("_002") for n in held) and len(held) % 3 == 0
     # the tempo scale is the recorded takes' (all of them, held-out ones too, as without copies)
     recorded = walk_clips(data_root)
     scale = add_tempo(recorded)
-    assert ck.meta["tempo_scale"] == pytest.approx(scale.to_dict())
+    assert ck.meta.tempo_scale == pytest.approx(scale.to_dict())
     # the table is the recorded takes': the copies widen neither its zones nor its bounds, so
     # an exaggerated state asks for no pace beyond a recorded one
     recorded = [c for c in recorded if c.name in names]
@@ -92,7 +92,7 @@ def test_a_time_scaled_run_resumes_on_the_same_copies(data_root: Path, tmp_path:
     resume(a, overrides={("train", "epochs"): 2})
     train(manifest, config.with_overrides({("train", "epochs"): 2}), seed=1, out=b)
     ca, cb = load_checkpoint(a), load_checkpoint(b)
-    assert any(n.endswith("@x1.3") for n in ca.meta["train_clips"])
+    assert any(n.endswith("@x1.3") for n in ca.meta.train_clips)
     for k, w in cb.model.to_arrays().items():
         np.testing.assert_array_equal(ca.model.params[k], w, err_msg=k)
 
@@ -102,12 +102,12 @@ def test_a_zone_held_out_is_retrained_with_the_copies(scaled_model: Path, data_r
 
     ck = load_checkpoint(scaled_model)
     clips = walk_clips(data_root)
-    label_like(ck, clips)
+    label_like(ck.context, ck.meta.tempo_scale, clips)
     new = train_without_zone(ck, clips, "HVHA", np.random.default_rng(0), epochs=1)
     kept = {c.name for c in clips if c.labels["style"] != "happy"}
-    assert set(new.meta["train_clips"]) == {f"{n}{s}" for n in kept for s in ("", "@x0.8", "@x1.2")}
+    assert set(new.meta.train_clips) == {f"{n}{s}" for n in kept for s in ("", "@x0.8", "@x1.2")}
     kept_clips = [c for c in walk_clips(data_root) if c.name in kept]
-    assert new.meta["tempo_scale"] == pytest.approx(add_tempo(kept_clips).to_dict())
+    assert new.meta.tempo_scale == pytest.approx(add_tempo(kept_clips).to_dict())
     # its seed windows are vetted like a trained model's, against the recorded takes it kept
-    vetting = new.meta["seed_vetting"]
+    vetting = new.meta.seed_vetting
     assert vetting["seconds"] > 0 and not vetting["skipped"] and "HVHA" not in new.seeds

@@ -405,7 +405,7 @@ def test_cli_train_then_resume_equals_one_longer_run(
     ca, cb = load_checkpoint(a), load_checkpoint(b)
     for k, w in cb.model.to_arrays().items():
         np.testing.assert_array_equal(ca.model.params[k], w, err_msg=k)
-    assert any("normal_002" in n for n in ca.meta["heldout_clips"])
+    assert any("normal_002" in n for n in ca.meta.heldout_clips)
     assert set(ca.seeds) == {"NVHA", "NVNA", "NVLA"}
     assert ca.representation.n_dims_ == ca.model.n_visible
     log = [json.loads(x) for x in (tmp_path / "a.log.jsonl").read_text().splitlines()]
@@ -444,7 +444,7 @@ def test_phases_train_on_every_phase_and_resume(data_root: Path, tmp_path: Path)
     config = small(data__holdout=["none"], data__phases=True, train__epochs=1)
     train("moda-positions", config, data_root=data_root, out=out)
     ck = load_checkpoint(out)
-    assert len(ck.meta["train_clips"]) == 36  # 9 takes at 120 fps, 4 phases each at 30
+    assert len(ck.meta.train_clips) == 36  # 9 takes at 120 fps, 4 phases each at 30
     assert ck.config["data"]["phases"] is True and ck.representation.fps_ == 30.0
     resume(out, overrides={("train", "epochs"): 2}, data_root=data_root)  # the same clips again
     assert len(load_checkpoint(out).history) == 2

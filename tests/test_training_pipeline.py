@@ -88,8 +88,8 @@ def test_train_in_memory_equals_the_cli_run(walks, data_root: Path, tmp_path: Pa
     config = load_config("small").with_overrides(TINY)
     ck = train(str(manifest), config, seed=3)  # nothing written
     assert not list(tmp_path.glob("*.npz")) and ck.train_state.finished
-    assert ck.config["seed"] == 3 and ck.meta["corpus"] == str(manifest)
-    assert ck.meta["seed_vetting"]["seconds"] == 10.0
+    assert ck.config["seed"] == 3 and ck.meta.corpus == str(manifest)
+    assert ck.meta.seed_vetting["seconds"] == 10.0
     out = tmp_path / "cli.npz"
     args = ["train", "--corpus", str(manifest), "--config", "small", "--out", str(out)]
     args += ["--hidden", "8", "--factors", "4", "--epochs", "1", "--holdout", "none"]
@@ -110,7 +110,7 @@ def test_train_reports_its_steps_and_refuses_unlabelled_corpora(walks) -> None:
     ck = train(walks, config, seed=1, say=said.append)
     assert said[0].startswith("training on ") and "backend numpy/cpu" in said[0]
     assert said[1] == "seed windows not vetted: vetting switched off"
-    assert set(ck.seeds) == {"HVHA", "LVLA"} and ck.meta["corpus"] is None
+    assert set(ck.seeds) == {"HVHA", "LVLA"} and ck.meta.corpus is None
     unlabelled = [dataclasses.replace(c, labels={}) for c in walks]
     with pytest.raises(ConfigError, match="no clip has the context label"):
         train(unlabelled, config)
@@ -131,11 +131,11 @@ def test_a_zone_held_out_and_the_crbm_baseline(walks, data_root: Path, tmp_path:
     with pytest.raises(ConfigError, match="no clip of that zone"):
         train_without_zone(ck, walks, "NVNA", np.random.default_rng(0))
     new = train_without_zone(ck, walks, "LVLA", np.random.default_rng(0), epochs=2)
-    assert set(new.seeds) == {"HVHA"} and new.meta["heldout_zone"] == "LVLA"
+    assert set(new.seeds) == {"HVHA"} and new.meta.heldout_zone == "LVLA"
     assert new.train_state.epoch == 2
     crbm = train_crbm_baseline(ck, walks, np.random.default_rng(0), epochs=1)
     assert crbm.model.kind == "crbm" and crbm.seeds is ck.seeds and crbm.train_state is None
-    assert crbm.meta["baseline"] == "crbm" and crbm.config["train"]["epochs"] == 1
+    assert crbm.meta.baseline == "crbm" and crbm.config["train"]["epochs"] == 1
     # vetting again needs the checkpoint's corpus
     with pytest.raises(ConfigError, match="does not name its training corpus"):
         vet_again(ck, data_root=data_root, seconds=1.0, where="m.npz")

@@ -83,7 +83,7 @@ def test_train_vets_and_vet_seeds_writes_a_copy(data_root: Path, tmp_path: Path,
         lines.append(f"{c.motion.source},{c.labels['valence']},{c.labels['arousal']}")
     out = train_tiny_from_manifest(lines, data_root, tmp_path)
     ck = load_checkpoint(out)
-    record = ck.meta["seed_vetting"]
+    record = ck.meta.seed_vetting
     assert record["seconds"] == 10.0 and len(record["probe_states"]) == 17
     tried = {z: len(s) for z, s in ck.seeds.items()}
     dropped = {z: len({e.split(" at ")[0] for e in d}) for z, d in record["dropped"].items()}
@@ -98,6 +98,6 @@ def test_train_vets_and_vet_seeds_writes_a_copy(data_root: Path, tmp_path: Path,
     printed = capsys.readouterr().out
     assert f"wrote {copy}" in printed and "seed windows kept" in printed
     vetted = load_checkpoint(copy)
-    assert vetted.meta["seed_vetting"]["seconds"] == 2.0
+    assert vetted.meta.seed_vetting["seconds"] == 2.0
     for k, w in ck.model.to_arrays().items():
         np.testing.assert_array_equal(vetted.model.params[k], w, err_msg=k)

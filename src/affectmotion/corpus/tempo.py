@@ -15,7 +15,7 @@ corpus's length unit.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -114,12 +114,14 @@ def with_tempo_table(coding: ContextCoding, clips: Sequence[Clip]) -> ContextCod
     return replace(coding, implied={**coding.implied, TEMPO: tempo_table(clips)})
 
 
-def label_like(checkpoint: object, clips: Sequence[Clip]) -> None:
-    """Give ``clips`` the tempo labels the checkpoint was trained with (on its own scale), if
-    its context has a tempo; nothing otherwise."""
-    if TEMPO not in checkpoint.context.names:  # type: ignore[attr-defined]
+def label_like(
+    coding: ContextCoding, stored: Mapping[str, float] | None, clips: Sequence[Clip]
+) -> None:
+    """Give ``clips`` the tempo labels a model with context ``coding`` was trained with, on its
+    own ``stored`` scale (its checkpoint's ``meta.tempo_scale``), if the context has a tempo;
+    nothing otherwise."""
+    if TEMPO not in coding.names:
         return
-    stored = checkpoint.meta.get("tempo_scale")  # type: ignore[attr-defined]
     if stored is None:
         raise ConfigError("the model's context has a tempo but its file holds no tempo scale")
     add_tempo(clips, TempoScale.from_dict(stored))

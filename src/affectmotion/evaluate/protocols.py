@@ -233,10 +233,11 @@ def evaluate_model(
     ckpt = load_checkpoint(path)
     if ckpt.representation is None:
         raise ConfigError(f"{path}: this checkpoint has no representation to make motion")
-    corpus = settings.corpus or ckpt.meta.get("corpus") or DEFAULT_CORPUS
+    corpus = settings.corpus or ckpt.meta.corpus or DEFAULT_CORPUS
     fps = float(getattr(ckpt.representation, "fps_", 30.0))
     ref_clips, ref = _reference(settings, corpus, fps, rng)
-    label_like(ckpt, ref_clips)  # a tempo model's training set needs its clips' tempo
+    # a tempo model's training set needs its clips' tempo
+    label_like(ckpt.context, ckpt.meta.tempo_scale, ref_clips)
     model_name = "generated"
     if gen.holdout_zone:
         zone = gen.holdout_zone.upper()

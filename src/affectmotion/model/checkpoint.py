@@ -18,7 +18,7 @@ import io
 import json
 import zipfile
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -27,9 +27,12 @@ import numpy as np
 from affectmotion.affect import ContextCoding
 from affectmotion.atomic import atomic_write_bytes
 from affectmotion.errors import CheckpointError
+from affectmotion.mocap.skeleton import Skeleton
 from affectmotion.model.backend import Backend
 from affectmotion.model.crbm import CRBM, CRBMConfig
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+from affectmotion.model.protocol import ConditionalRBM
+from affectmotion.representation.base import Representation
 
 FORMAT = "affectmotion-checkpoint"
 FORMAT_VERSION = 1
@@ -88,28 +91,70 @@ def rng_from_state(state: Mapping) -> np.random.Generator:
 
 
 @dataclass
+class CheckpointMeta:
+    """What a checkpoint records about its training, beside the weights and the config.
+
+    ``corpus`` the corpus name or manifest it was trained on (None for a list of clips);
+    ``train_clips``/``heldout_clips``/``unlabelled_clips`` clip names; ``zone_frames`` training
+    frames per zone; ``tempo_scale`` the tempo label's scale (:class:`~affectmotion.corpus.tempo.
+    TempoScale` as a dict) of a tempo model; ``history`` one dict per epoch; ``seed_vetting``
+    what vetting kept and dropped; ``heldout_zone`` the zone a leave-one-zone-out model never
+    saw; ``baseline``/``epochs`` what a baseline model is; ``extra`` keys this version does not
+    know (kept as they were when the file is written again)."""
+
+    corpus: str | None = None
+    train_clips: list[str] = field(default_factory=list)
+    heldout_clips: list[str] = field(default_factory=list)
+    unlabelled_clips: list[str] = field(default_factory=list)
+    zone_frames: dict[str, int] = field(default_factory=dict)
+    tempo_scale: dict[str, float] | None = None
+    prepare_seconds: float | None = None
+    history: list[dict] = field(default_factory=list)
+    seed_vetting: dict | None = None
+    heldout_zone: str | None = None
+    baseline: str | None = None
+    epochs: int | None = None
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The JSON record: every field that is set, then the unknown keys."""
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
+        return {**{k: v for k, v in d.items() if v is not None}, **self.extra}
+
+    @classmethod
+    def from_dict(cls, d: Mapping, where: str = "checkpoint") -> CheckpointMeta:
+        known = {f.name for f in fields(cls)} - {"extra"}
+        if not isinstance(d, Mapping):
+            raise CheckpointError(f"{where}: damaged meta record (not a JSON object)")
+        values = {k: v for k, v in d.items() if k in known}
+        return cls(**values, extra={k: v for k, v in d.items() if k not in known})
+
+
+@dataclass
 class Checkpoint:
     """A trained (or training) model with everything generation needs.
 
     ``model`` is an FCRBM (or a baseline CRBM); ``representation`` the fitted transform between
     motions and rows (None for models trained on bare rows); ``seeds`` maps zone -> SeedSet;
-    ``context`` the coding of the context; ``config`` the training config; ``meta`` anything
-    else JSON-able (corpus, history, ...)."""
+    ``context`` the coding of the context; ``config`` the training run's settings as recorded
+    (``training.config.stored_config`` reads them back typed); ``meta`` what the run recorded
+    (:class:`CheckpointMeta`)."""
 
-    model: Any
-    representation: Any = None
+    model: ConditionalRBM
+    representation: Representation | None = None
     seeds: dict[str, SeedSet] = field(default_factory=dict)
     context: ContextCoding = field(default_factory=ContextCoding)
     config: dict = field(default_factory=dict)
-    meta: dict = field(default_factory=dict)
+    meta: CheckpointMeta = field(default_factory=CheckpointMeta)
     train_state: TrainState | None = None
 
     @property
     def history(self) -> list[dict]:
-        return list(self.meta.get("history", []))
+        return list(self.meta.history)
 
     @property
-    def skeleton(self) -> Any:
+    def skeleton(self) -> Skeleton | None:
+        """The BVH skeleton generation writes (None for a point or row model)."""
         return getattr(self.representation, "skeleton_", None)
 
     def encode_context(self, values: np.ndarray | list[float]) -> np.ndarray:
@@ -171,7 +216,7 @@ def checkpoint_bytes(ckpt: Checkpoint) -> bytes:
         "model": {"kind": model.kind, "config": model.config.to_dict()},
         "context": ckpt.context.to_dict(),
         "config": ckpt.config,
-        "meta": ckpt.meta,
+        "meta": ckpt.meta.to_dict(),
         "representation": None,
         "seeds": [],
         "train_state": None,
@@ -318,6 +363,6 @@ def load_checkpoint(path: str | Path, backend: Backend | None = None) -> Checkpo
         seeds=seeds,
         context=context,
         config=dict(meta.get("config") or {}),
-        meta=dict(meta.get("meta") or {}),
+        meta=CheckpointMeta.from_dict(meta.get("meta") or {}, str(path)),
         train_state=train_state,
     )

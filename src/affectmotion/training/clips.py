@@ -75,9 +75,9 @@ def training_data_of(
         clips,
         checkpoint.context,
         int(checkpoint.model.order),
-        holdout=list(checkpoint.meta.get("heldout_clips", [])) or ["none"],
+        holdout=list(checkpoint.meta.heldout_clips) or ["none"],
         representation=checkpoint.representation,
     )
-    if prep.train_clips != list(checkpoint.meta.get("train_clips", [])):
+    if prep.train_clips != list(checkpoint.meta.train_clips):
         raise ConfigError(f"{where}: corpus {corpus!r} no longer has the clips it was trained on")
     return clips, prep

@@ -270,7 +270,7 @@ def prepare_data(
 def checkpoint_training_set(checkpoint: Checkpoint, clips: Sequence[Clip]) -> TrainingSet:
     """The TrainingSet of a checkpoint's training clips among ``clips`` (all of them if it names
     none), in its representation, coding and order."""
-    names = set(checkpoint.meta.get("train_clips", []))
+    names = set(checkpoint.meta.train_clips)
     use = [c for c in clips if not names or c.name in names]
     if not use:
         raise ConfigError("none of the checkpoint's training clips is in the corpus given")

@@ -28,7 +28,13 @@ from affectmotion.corpus import load_corpus
 from affectmotion.corpus.clip import Clip
 from affectmotion.errors import ConfigError
 from affectmotion.model.backend import Backend, get_backend
-from affectmotion.model.checkpoint import Checkpoint, TrainState, load_checkpoint, save_checkpoint
+from affectmotion.model.checkpoint import (
+    Checkpoint,
+    CheckpointMeta,
+    TrainState,
+    load_checkpoint,
+    save_checkpoint,
+)
 from affectmotion.model.crbm import CRBM, CRBMConfig
 from affectmotion.model.fcrbm import FCRBM
 from affectmotion.training.clips import (
@@ -89,17 +95,17 @@ def train(
     prep = prepare_data(clips, coding, config.model.order, holdout=config.data.holdout)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     model = FCRBM.init(config.model.fcrbm(prep.train.n_visible, coding.n_inputs), rng, xp)
-    meta = {
-        "corpus": corpus,
-        "train_clips": prep.train_clips,
-        "heldout_clips": prep.heldout_clips,
-        "unlabelled_clips": prep.unlabelled,
-        "zone_frames": prep.train.zone_counts(),
-    }
+    meta = CheckpointMeta(
+        corpus=corpus,
+        train_clips=prep.train_clips,
+        heldout_clips=prep.heldout_clips,
+        unlabelled_clips=prep.unlabelled,
+        zone_frames=prep.train.zone_counts(),
+    )
     if scale is not None:
-        meta["tempo_scale"] = scale.to_dict()
+        meta.tempo_scale = scale.to_dict()
         coding = with_tempo(coding, clips, prep.train_clips)
-    meta["prepare_seconds"] = time.perf_counter() - t0
+    meta.prepare_seconds = time.perf_counter() - t0
     record = config.to_dict()
     if not isinstance(seed, np.random.Generator):
         record["seed"] = int(seed)
@@ -137,7 +143,7 @@ def resume(
     if state is None:
         raise ConfigError(f"{path}: this checkpoint holds no training state to resume")
     config = stored_config(ckpt.config, str(path)).resumed(overrides or {})
-    own = ckpt.meta.get("corpus")
+    own = ckpt.meta.corpus
     if corpus and corpus != own:
         raise ConfigError(f"--resume: corpus {corpus!r} differs from {own!r}")
     clips, prep = training_data_of(ckpt, corpus or own, data_root, config.data, f"--resume {path}")
@@ -145,7 +151,7 @@ def resume(
         ckpt,
         seeds=seed_candidates(prep.train, clips, config.data),
         config={**config.to_dict(), "seed": int(ckpt.config.get("seed", 0))},
-        meta={k: v for k, v in ckpt.meta.items() if k != "seed_vetting"},
+        meta=dataclasses.replace(ckpt.meta, seed_vetting=None),
         train_state=None,
     )
     return _fit(
@@ -226,9 +232,9 @@ def train_without_zone(
     if epochs is not None:
         overrides["train", "epochs"] = int(epochs)
     config = stored_config(checkpoint.config, "the model's config").with_overrides(overrides)
-    corpus = checkpoint.meta.get("corpus")
+    corpus = checkpoint.meta.corpus
     new = train(without_tempo(keep), config, seed=rng, corpus=corpus, progress=progress)
-    return dataclasses.replace(new, meta={**new.meta, "heldout_zone": zone})
+    return dataclasses.replace(new, meta=dataclasses.replace(new.meta, heldout_zone=zone))
 
 
 def train_crbm_baseline(
@@ -256,7 +262,7 @@ def train_crbm_baseline(
         checkpoint,
         model=model,
         config={**checkpoint.config, "train": train_config.to_dict()},
-        meta={**checkpoint.meta, "baseline": "crbm", "epochs": int(epochs)},
+        meta=dataclasses.replace(checkpoint.meta, baseline="crbm", epochs=int(epochs)),
         train_state=None,
     )
 
@@ -274,8 +280,8 @@ def vet_again(
     ``seed_balance`` the candidate windows are chosen again from the training clips (copies
     included), shared equally among the values of that clip label; else its own windows are
     tried."""
-    corpus = checkpoint.meta.get("corpus")
-    names = checkpoint.meta.get("train_clips")
+    corpus = checkpoint.meta.corpus
+    names = checkpoint.meta.train_clips
     if not corpus or not names:
         raise ConfigError(f"{where}: the checkpoint does not name its training corpus and clips")
     candidates = None

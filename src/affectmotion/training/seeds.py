@@ -254,10 +254,10 @@ def with_vetted_seeds(
     from, tried for ``seconds`` (a run's ``[data] vet_seconds``) against the recorded ``clips``
     it was trained on; the record goes in ``meta.seed_vetting``."""
     seconds = float(seconds)
-    names = checkpoint.meta.get("train_clips") or [c.name for c in clips]
+    names = checkpoint.meta.train_clips or [c.name for c in clips]
     reference = recorded_reference(clips, names) if seconds > 0 else None
     vetting = vet_seeds(checkpoint, reference, candidates, seconds)
-    meta = {**checkpoint.meta, "seed_vetting": vetting.summary()}
+    meta = dataclasses.replace(checkpoint.meta, seed_vetting=vetting.summary())
     return dataclasses.replace(checkpoint, seeds=vetting.seeds, meta=meta), vetting
 
 

@@ -194,7 +194,7 @@ class Trainer:
         self, model: ConditionalRBM, state: TrainState, history: list[dict]
     ) -> Checkpoint:
         base = self.template or Checkpoint(model=model, context=self.data.coding)
-        meta = {**base.meta, "history": history}
+        meta = replace(base.meta, history=history)
         config = {**base.config, "train": self.config.to_dict()}
         return replace(base, model=model, train_state=state, meta=meta, config=config)
 

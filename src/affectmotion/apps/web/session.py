@@ -259,7 +259,7 @@ class Hub:
         if self._tempo_col is None:
             return None
         table = self.checkpoint.context.implied[TEMPO]
-        scale = self.checkpoint.meta.get("tempo_scale") or {}
+        scale = self.checkpoint.meta.tempo_scale or {}
         return {
             "lo": table.lo,
             "hi": table.hi,
