@@ -8,16 +8,16 @@ import json
 import pytest
 
 from affectmotion.cli.main import main
+from affectmotion.training import load_config, train
 
 
 @pytest.fixture(scope="module")
 def tiny_model(tmp_path_factory, data_root):
     out = tmp_path_factory.mktemp("model") / "tiny.npz"
-    code = main([
-        "train", "--corpus", "bandai-walk", "--data", str(data_root), "--config", "small",
-        "--epochs", "2", "--hidden", "16", "--factors", "12", "--out", str(out), "--quiet",
-    ])  # fmt: skip
-    assert code == 0 and out.is_file()
+    settings = {("train", "epochs"): 2, ("model", "n_hidden"): 16, ("model", "n_factors"): 12}
+    train(
+        "bandai-walk", load_config("small").with_overrides(settings), data_root=data_root, out=out
+    )
     return out
 
 

@@ -1,31 +1,37 @@
 """The small real model the live-viewer tests serve, and the property they rely on.
 
-``build_web_model`` trains an FCRBM with the project's ``affectmotion train`` command on four real
-Bandai walks, two tired (neutral valence, low arousal: NVLA) and two active (NVHA), at a small
-size, and caches the checkpoint for the whole test session. Training runs in a subprocess with
-one BLAS thread (small matrices on a shared 2-core machine train several times faster so).
+``build_web_model`` trains an FCRBM with ``affectmotion.training.train`` on four real Bandai
+walks, two tired (neutral valence, low arousal: NVLA) and two active (NVHA), at a small size,
+and caches the checkpoint for the whole test session. Training runs with one BLAS thread (small
+matrices on a shared 2-core machine train several times faster so), restored afterwards.
 The browser test steers this model from low to high arousal and expects faster joints; this
 module checks that the model's own agent does that.
 """
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
+from affectmotion.apps.web.threads import blas_threads, limit_blas_threads
 from affectmotion.generate.agent import Crowd
 from affectmotion.model.checkpoint import load_checkpoint
+from affectmotion.training import load_config, train
 
 #: style -> (valence, arousal) of the training clips (takes 001 and 002 of each)
 WEB_MODEL_STYLES = {"tired": (0.0, -1.0), "active": (0.0, 1.0)}
-WEB_MODEL_ARGS = ["--config", "small", "--hidden", "48", "--factors", "32", "--order", "6"]
-WEB_MODEL_ARGS += ["--epochs", "150", "--holdout", "none", "--eval-every", "0"]
-WEB_MODEL_ARGS += ["--checkpoint-every", "0", "--seed", "20150921", "--quiet"]
-SINGLE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: the small config at 48 hidden units and 32 factors, 150 epochs, every clip trained on
+WEB_MODEL_SETTINGS = {
+    ("model", "n_hidden"): 48,
+    ("model", "n_factors"): 32,
+    ("model", "order"): 6,
+    ("train", "epochs"): 150,
+    ("data", "holdout"): ["none"],
+    ("train", "eval_every"): 0,
+    ("train", "checkpoint_every"): 0,
+}
+WEB_MODEL_SEED = 20150921
 
 
 def build_web_model(out: Path, data_root: Path) -> Path:
@@ -40,13 +46,14 @@ def build_web_model(out: Path, data_root: Path) -> Path:
             lines.append(f"{folder / f'dataset-1_walk_{style}_{take}.bvh'},{v},{a}")
     manifest = out.with_suffix(".csv")
     manifest.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    cmd = [sys.executable, "-m", "affectmotion.cli", "train", "--corpus", str(manifest)]
-    cmd += ["--out", str(out), *WEB_MODEL_ARGS]
-    done = subprocess.run(
-        cmd, capture_output=True, text=True, env={**os.environ, **SINGLE_THREAD}, timeout=600
-    )
-    if done.returncode != 0 or not out.is_file():
-        raise AssertionError(f"training the web test model failed:\n{done.stdout}{done.stderr}")
+    config = load_config("small").with_overrides(WEB_MODEL_SETTINGS)
+    before = blas_threads()
+    limit_blas_threads(1)
+    try:
+        train(str(manifest), config, seed=WEB_MODEL_SEED, out=out)
+    finally:
+        for library, n in before.items():
+            limit_blas_threads(n, [library])
     return out
 
 

@@ -32,6 +32,7 @@ from affectmotion.evaluate.scoring import Reference, build_reference, score_clip
 from affectmotion.evaluate.table import ClipFeatures, featurise
 from affectmotion.mocap.files import read_motion
 from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
+from affectmotion.model.crbm import CRBM
 from affectmotion.pretrained import resolve_model
 from affectmotion.training import train_crbm_baseline, train_without_zone
 
@@ -258,7 +259,7 @@ def evaluate_model(
     crbm = None
     if gen.crbm:
         crbm = load_checkpoint(gen.crbm)
-        if getattr(crbm.model, "kind", "") != "crbm":
+        if not isinstance(crbm.model, CRBM):
             raise ConfigError(f"--crbm {gen.crbm}: not a CRBM checkpoint")
     elif "crbm" in gen.baselines:
         _say(log, f"training the CRBM baseline ({gen.crbm_epochs} epochs)")

@@ -30,6 +30,7 @@ from affectmotion.atomic import atomic_write_text
 from affectmotion.errors import ConfigError
 from affectmotion.model.backend import Array
 from affectmotion.model.checkpoint import Checkpoint, TrainState, save_checkpoint
+from affectmotion.model.gibbs import GibbsModel
 from affectmotion.model.protocol import ConditionalRBM, Predictor
 from affectmotion.training.config import TrainConfig
 from affectmotion.training.dataset import TrainingSet
@@ -93,7 +94,7 @@ def one_step_error(
     total, count = 0.0, 0
     for s in range(0, len(idx), chunk):
         v, p, z = data.batch(idx[s : s + chunk])
-        if hasattr(model, "xp"):
+        if isinstance(model, GibbsModel):  # a Gibbs sampler takes its number of steps
             pred = model.predict_next(p, z, rng, n_gibbs=n_gibbs)
         else:
             pred = model.predict_next(p, z, rng)
