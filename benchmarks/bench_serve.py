@@ -7,6 +7,11 @@ for ``--seconds`` per client: frames received per second, inter-arrival times (m
 percentile, worst), and frames the server skipped for that client. The server's own view
 (tick count, late ticks, step time of the batched crowd) comes from ``/api/status``.
 
+With ``--flooders K`` K more clients flood the server meanwhile (plain sockets in threads of
+another process, each sending ``--flood-rate`` malformed messages a second, 2000 by default,
+and reconnecting whenever they are closed): the well-behaved clients' rates show whether a
+flood takes frames from them.
+
 Without ``--model`` it trains a throwaway checkpoint at the paper's sizes (H=400, F=300, N=6,
 the ``paper`` config) for one epoch on four Bandai walks: generation speed does not depend on
 how well the model is trained. Frame rates and arrival times are on the wall clock: they are
@@ -15,18 +20,23 @@ what a browser sees, so there is no ``--cpu-time`` here.
     python benchmarks/bench_serve.py                    # 8 clients, 10 s, paper sizes
     python benchmarks/bench_serve.py --clients 1 8 16 32 --seconds 10
     python benchmarks/bench_serve.py --model model.npz --blas-threads 0   # OpenBLAS default
+    python benchmarks/bench_serve.py --model bandai-walk --clients 20 --flooders 10
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import base64
 import json
+import multiprocessing
 import os
 import re
+import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -54,6 +64,7 @@ def train_throwaway(out: Path, data: Path) -> Path:
     manifest.write_text("\n".join(lines) + "\n", encoding="utf-8")
     cmd = [sys.executable, "-m", "affectmotion.cli", "train", "--corpus", str(manifest)]
     cmd += ["--out", str(out), "--config", "paper", "--epochs", "1", "--holdout", "none"]
+    cmd += ["--allow-outside-paths"]  # the manifest (in a temporary folder) lists the data's
     cmd += ["--eval-every", "0", "--quiet", "--force"]
     print("training a throwaway paper-size checkpoint:", " ".join(cmd[3:]), flush=True)
     subprocess.run(cmd, check=True)
@@ -107,10 +118,83 @@ async def client(
         out["indices"] = np.array(indices)
 
 
-async def measure(url: str, n: int, warmup: float, seconds: float) -> list[dict]:
+def flood(url: str, rate: float, stop, counts: dict) -> None:
+    """Send malformed messages over a plain-socket WebSocket, ``rate`` a second (in batches of
+    100) or as fast as the server takes them if slower, never reading; reconnect whenever the
+    server closes the connection, until ``stop``."""
+    host, port = url.removeprefix("http://").split(":")
+    payload, mask = b"garbage", os.urandom(4)
+    frame = bytes([0x81, 0x80 | len(payload)]) + mask
+    frame += bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+    chunk = frame * 100
+    while not stop.is_set():
+        try:
+            sock = socket.create_connection((host, int(port)), timeout=10)
+        except OSError:
+            time.sleep(0.05)
+            continue
+        counts["connections"] = counts.get("connections", 0) + 1
+        try:
+            key = base64.b64encode(os.urandom(16)).decode()
+            sock.sendall(
+                f"GET /ws HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
+                f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+                "Sec-WebSocket-Version: 13\r\n\r\n".encode()
+            )
+            head = b""
+            while b"\r\n\r\n" not in head:
+                head += sock.recv(4096) or b"\r\n\r\n"
+            sock.settimeout(30.0)  # a throttled send waits; only a close makes it reconnect
+            next_t = time.monotonic()
+            while not stop.is_set():
+                sock.sendall(chunk)
+                counts["messages"] = counts.get("messages", 0) + 100
+                next_t += 100 / rate
+                time.sleep(max(next_t - time.monotonic(), 0.0))
+        except OSError:
+            pass  # closed by the server (or a send timed out): connect again
+        finally:
+            sock.close()
+
+
+def flood_process(url: str, n: int, rate: float, stop, queue) -> None:
+    """``n`` flooders in threads of their own process (apart from the measuring clients)."""
+    counts = [{} for _ in range(n)]
+    threads = [
+        threading.Thread(target=flood, args=(url, rate, stop, c), daemon=True) for c in counts
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    conns = sum(c.get("connections", 0) for c in counts)
+    queue.put((conns, sum(c.get("messages", 0) for c in counts)))
+
+
+async def measure(
+    url: str, n: int, warmup: float, seconds: float, flooders: int = 0, rate: float = 2000.0
+) -> list[dict]:
     results = [{} for _ in range(n)]
     states = [ZONE_CENTRES[i % len(ZONE_CENTRES)] for i in range(n)]
-    await asyncio.gather(*(client(url, states[i], warmup, seconds, results[i]) for i in range(n)))
+    ctx = multiprocessing.get_context("spawn")
+    stop, queue = ctx.Event(), ctx.Queue()
+    proc = ctx.Process(target=flood_process, args=(url, flooders, rate, stop, queue))
+    if flooders:
+        proc.start()
+    try:
+        await asyncio.gather(
+            *(client(url, states[i], warmup, seconds, results[i]) for i in range(n))
+        )
+    finally:
+        stop.set()
+    if flooders:
+        conns, sent = await asyncio.to_thread(queue.get, True, 30)
+        await asyncio.to_thread(proc.join, 10)
+        print(
+            f"  {flooders} flooders at {rate:g} messages/s each: {conns} connections, "
+            f"{sent} malformed messages sent",
+            flush=True,
+        )
     async with aiohttp.ClientSession() as http:
         status = await (await http.get(url + "/api/status")).json()
     for r in results:
@@ -150,6 +234,12 @@ def main() -> int:
     ap.add_argument("--warmup", type=float, default=2.0, help="seconds before measuring")
     ap.add_argument("--fps", type=float, default=30.0)
     ap.add_argument(
+        "--flooders", type=int, default=0, help="clients flooding malformed messages meanwhile"
+    )
+    ap.add_argument(
+        "--flood-rate", type=float, default=2000.0, help="messages a second per flooder"
+    )
+    ap.add_argument(
         "--blas-threads",
         type=int,
         default=1,
@@ -168,7 +258,9 @@ def main() -> int:
         for n in args.clients:
             proc, url = start_server(model, args.fps, args.blas_threads)  # a fresh server per run
             try:
-                results = asyncio.run(measure(url, n, args.warmup, args.seconds))
+                results = asyncio.run(
+                    measure(url, n, args.warmup, args.seconds, args.flooders, args.flood_rate)
+                )
                 all_ok &= report(n, results, args.seconds, args.fps)
             finally:
                 proc.terminate()

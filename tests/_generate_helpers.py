@@ -90,8 +90,13 @@ def _cache_key(data_root: Path) -> str:
     return h.hexdigest()[:16]
 
 
+#: What a manifest of absolute paths into the shared data needs (files outside its folder).
+OUTSIDE = {"allow_outside": True}
+
+
 def walks_manifest(data_root: Path, folder: Path) -> Path:
-    """A manifest (``walks.csv`` in ``folder``) of the labelled walks, as a user would write."""
+    """A manifest (``walks.csv`` in ``folder``) of the labelled walks, as a user would write,
+    with absolute paths into the (read-only) data: it needs ``allow_outside=True``."""
     table = read_annotation()
     lines = ["path,valence,arousal"]
     for p in walk_paths(data_root):
@@ -120,7 +125,8 @@ def trained_checkpoint_path(data_root: Path, cache_dir: Path) -> Path:
         }
     )
     tmp = out.with_suffix(".part.npz")
-    train(str(walks_manifest(data_root, cache_dir)), config, seed=SMALL["seed"], out=tmp)
+    manifest = str(walks_manifest(data_root, cache_dir))
+    train(manifest, config, seed=SMALL["seed"], out=tmp, allow_outside=True)
     tmp.replace(out)
     return out
 
@@ -164,5 +170,6 @@ def train_tiny_from_manifest(
     out = tmp_path / "m.npz"
     overrides = {("model", "n_hidden"): 8, ("model", "n_factors"): 4, ("train", "epochs"): 1}
     overrides |= {("data", "holdout"): ["none"]} | {("data", k): v for k, v in data.items()}
-    train(str(corpus), load_config("small").with_overrides(overrides), out=out, data_root=data_root)
+    config = load_config("small").with_overrides(overrides)
+    train(str(corpus), config, out=out, data_root=data_root, allow_outside=True)
     return out

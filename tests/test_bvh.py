@@ -272,7 +272,7 @@ def _bad_cases(text: str) -> dict[str, tuple[bytes, int, str]]:
     cases["frame_count_not_a_number"] = (join(ls), fl, "bad frame count")
     ls = list(lines)
     ls[fl] = "Frame Time: 0"
-    cases["zero_frame_time"] = (join(ls), fl + 1, "frame time must be positive")
+    cases["zero_frame_time"] = (join(ls), fl + 1, r"frame time 0 s is outside \[0.0001, 10\] s")
     ls = list(lines)
     ch = _line_of(lines, "CHANNELS", 2)
     ls[ch - 1] = ls[ch - 1].replace("CHANNELS 6", "CHANNELS 5")

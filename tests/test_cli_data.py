@@ -222,7 +222,10 @@ def test_corpus_from_a_manifest(capsys, data_root, tmp_path):
         f"{data_root / 'bandai/dataset-1/data/dataset-1_walk_angry_002.bvh'},-0.9,0.8,cross\n"
         f"{data_root / 'moda/bvh/AV_8Walk_HVHA_Rep1.bvh'},0.7,0.9,glad\n"
     )
-    code, out, _ = _run(capsys, "data", "corpus", str(manifest))
+    code, _, err = _run(capsys, "data", "corpus", str(manifest))  # strict by default
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "mine.csv:2: file" in err and "outside the manifest's folder" in err
+    code, out, _ = _run(capsys, "data", "corpus", str(manifest), "--allow-outside-paths")
     assert code == 0
     rows = _rows(out)
     assert rows["dataset-1_walk_angry_002"][1:5] == ["LVHA", "-0.9", "0.8", "cross"]

@@ -217,7 +217,7 @@ def test_manifest_good(tmp_path, files):
         f"{files['bvh2']},0.9,0.7,happy,1\n"
         f"{files['csv']},,,,\n",
     )
-    clips = load_manifest(manifest, fps=30.0)
+    clips = load_manifest(manifest, fps=30.0, allow_outside=True)  # the shared data's files
     assert [c.name for c in clips] == [
         "dataset-1_walk_sad_001",
         "AV_8Walk_HVHA_Rep2",
@@ -230,7 +230,7 @@ def test_manifest_good(tmp_path, files):
     assert happy.n_frames == (1058 - 1) // 4 + 1  # resampled from 120 fps
     assert not pos.labelled and pos.zone is None and isinstance(pos.motion, PointMotion)
     # the same through load_corpus, at another rate
-    again = load_corpus(str(manifest), fps=60.0)
+    again = load_corpus(str(manifest), fps=60.0, allow_outside=True)
     assert [c.motion.fps for c in again] == [60.0, 60.0, 60.0]
 
 
@@ -243,7 +243,7 @@ def test_manifest_skeleton_column(tmp_path, files):
     manifest = _write(
         tmp_path, f"path,valence,arousal,skeleton\nsub/walk.csv,0,0,{files['skel']}\n"
     )
-    (clip,) = load_manifest(manifest)
+    (clip,) = load_manifest(manifest, allow_outside=True)  # the skeleton is the shared one
     assert clip.motion.positions.shape[1] == 34 and clip.zone == "NVNA"
     bare = _write(tmp_path, "path,valence,arousal\nsub/walk.csv,0,0\n", "bare.csv")
     with pytest.raises(ConfigError, match=r"bare\.csv:2: .*skeleton"):
@@ -275,7 +275,7 @@ def test_manifest_bad(tmp_path, files, body, pattern):
     bad.write_text("HIERARCHY\nROOT a\n{\n")
     manifest = _write(tmp_path, body.format(bvh=files["bvh"], bad=bad))
     with pytest.raises(ConfigError, match=pattern):
-        load_manifest(manifest)
+        load_manifest(manifest, allow_outside=True, allow_duplicates=True)
 
 
 def test_manifest_missing_or_binary(tmp_path):
@@ -285,3 +285,85 @@ def test_manifest_missing_or_binary(tmp_path):
     path.write_bytes(b"\xff\xfe\x00\x01" * 100)
     with pytest.raises(ConfigError, match=r"bin\.csv"):
         load_manifest(path)
+
+
+@pytest.fixture
+def inside(tmp_path, files) -> Path:
+    """``tmp_path/corpus`` holding ``walk.bvh`` (a copy of a shared walk); ``tmp_path`` holds
+    ``other.bvh`` beside it, outside that folder."""
+    folder = tmp_path / "corpus"
+    folder.mkdir()
+    (folder / "walk.bvh").write_bytes(files["bvh"].read_bytes())
+    (tmp_path / "other.bvh").write_bytes(files["bvh"].read_bytes())
+    return folder
+
+
+@pytest.mark.parametrize(
+    "cells, message",
+    [
+        ("7,0", r"corpus\.csv:2: valence 7 is outside the allowed range \[-3, 3\]"),
+        ("0,-3.01", r"corpus\.csv:2: arousal -3.01 is outside the allowed range \[-3, 3\]"),
+        ("1e300,0", r"corpus\.csv:2: valence 1e300 is outside the allowed range"),
+    ],
+)
+def test_manifest_affect_outside_the_range_is_refused(inside, cells, message):
+    manifest = _write(inside, f"path,valence,arousal\nwalk.bvh,{cells}\n")
+    with pytest.raises(ConfigError, match=message):
+        load_manifest(manifest)
+
+
+def test_manifest_affect_at_the_range_ends_is_kept(inside):
+    manifest = _write(inside, "path,valence,arousal\nwalk.bvh,3,-3\n")
+    (clip,) = load_manifest(manifest)
+    assert (clip.valence, clip.arousal) == (3.0, -3.0)
+
+
+@pytest.mark.parametrize(
+    "row",
+    [
+        "../other.bvh",
+        "sub/../../other.bvh",
+        "{abs_other}",
+        "{shared}",
+        "../../../../../../../../etc/passwd",
+        "/etc/passwd",
+        "link.bvh",  # a symlink inside the folder to a file outside it
+    ],
+)
+def test_manifest_paths_outside_its_folder_are_refused(inside, files, row):
+    (inside / "link.bvh").symlink_to(inside.parent / "other.bvh")
+    row = row.format(abs_other=inside.parent / "other.bvh", shared=files["bvh"])
+    manifest = _write(inside, f"path,valence,arousal\nwalk.bvh,0,0\n{row},0,0\n")
+    with pytest.raises(ConfigError, match=r"corpus\.csv:3: file .* is outside the manifest's "):
+        load_manifest(manifest)
+    with pytest.raises(ConfigError, match="--allow-outside-paths"):
+        load_corpus(str(manifest))
+    if "passwd" not in row:  # allowed on request
+        clips = load_manifest(manifest, allow_outside=True)
+        assert len(clips) == 2 and clips[1].n_frames == clips[0].n_frames
+
+
+def test_manifest_skeleton_outside_its_folder_is_refused(inside, files):
+    (inside / "walk.csv").write_bytes(files["csv"].read_bytes())
+    manifest = _write(inside, f"path,valence,arousal,skeleton\nwalk.csv,0,0,{files['skel']}\n")
+    with pytest.raises(ConfigError, match=r"corpus\.csv:2: skeleton .*ECU3\.skel is outside"):
+        load_manifest(manifest)
+    (inside / "ECU3.skel").write_bytes(files["skel"].read_bytes())
+    inner = _write(inside, "path,valence,arousal,skeleton\nwalk.csv,0,0,ECU3.skel\n", "in.csv")
+    (clip,) = load_manifest(inner)
+    assert clip.motion.positions.shape[1] == 34
+    # an absolute path that resolves inside the folder is fine
+    absolute = _write(inside, f"path,valence,arousal\n{inside / 'walk.bvh'},0,0\n", "abs.csv")
+    assert len(load_manifest(absolute)) == 1
+
+
+def test_manifest_duplicates_are_refused_unless_allowed(inside):
+    body = "path,valence,arousal\nwalk.bvh,0,0\n./sub/../walk.bvh,1,1\n"
+    (inside / "sub").mkdir()
+    manifest = _write(inside, body)
+    with pytest.raises(ConfigError, match=r"corpus\.csv:3: .*walk\.bvh is listed twice \(first "):
+        load_manifest(manifest)
+    with pytest.raises(ConfigError, match="--allow-duplicates"):
+        load_corpus(str(manifest))
+    clips = load_manifest(manifest, allow_duplicates=True)
+    assert [(c.valence, c.arousal) for c in clips] == [(0.0, 0.0), (1.0, 1.0)]

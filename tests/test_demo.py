@@ -63,8 +63,9 @@ def test_the_demo_refuses_bad_arguments(tmp_path: Path, capsys) -> None:
     assert main(["demo", "--out", str(tmp_path), "--model", str(tmp_path / "nope.npz")]) == 2
 
 
-def test_fresh_install_then_demo_in_a_clean_environment(tmp_path: Path) -> None:
-    """``pip install .`` into a new venv (no site packages), then ``affectmotion demo``."""
+def test_fresh_install_then_demo_in_a_clean_environment(tmp_path: Path, capsys) -> None:
+    """``pip install .`` into a new venv (no site packages), then ``affectmotion demo``; prints
+    the demo's time (the README quotes it), also when the test passes."""
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=True, system_site_packages=False).create(env_dir)
     py = env_dir / "bin" / "python"
@@ -88,6 +89,8 @@ def test_fresh_install_then_demo_in_a_clean_environment(tmp_path: Path) -> None:
         cwd=tmp_path,
     )
     seconds = time.perf_counter() - t0
+    with capsys.disabled():
+        print(f"\nfresh-install demo: {seconds:.1f} s", file=sys.stderr)
     assert run.returncode == 0, run.stderr[-2000:]
     assert seconds < DEMO_SECONDS_LIMIT, f"the demo took {seconds:.0f} s"
     # the package came from the venv, not from the source tree
@@ -100,4 +103,3 @@ def test_fresh_install_then_demo_in_a_clean_environment(tmp_path: Path) -> None:
     )
     assert str(env_dir) in where.stdout
     check_demo_folder(out, min_frames=180)
-    print(f"fresh-install demo: {seconds:.1f} s", file=sys.stderr)

@@ -1,17 +1,15 @@
-"""Export of generated motion: BVH (read back by our reader and by three.js), CSV and NPY."""
+"""Export of generated motion: BVH (standard or source channel layout, read back by our reader;
+three.js plays them in test_threejs.py), CSV and NPY."""
 
 from __future__ import annotations
 
-import json
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from _generate_helpers import REPO, random_checkpoint
+from _generate_helpers import random_checkpoint
 from affectmotion.errors import ConfigError
 from affectmotion.generate.export import (
     export_generation,
@@ -24,57 +22,8 @@ from affectmotion.generate.export import (
 from affectmotion.generate.sampler import generate
 from affectmotion.generate.schedule import transition
 from affectmotion.mocap.bvh import read_bvh
+from affectmotion.mocap.convention import is_standard
 from affectmotion.mocap.positions import read_position_csv
-
-THREE_VERSION = "0.187.0"
-THREE_DIR = REPO / "node_modules" / ".cache" / "affectmotion-three"
-NODE_SCRIPT = """
-import { readFileSync } from "node:fs";
-import { BVHLoader } from "three/examples/jsm/loaders/BVHLoader.js";
-const out = [];
-for (const path of process.argv.slice(2)) {
-  const r = new BVHLoader().parse(readFileSync(path, "utf8"));
-  let finite = true;
-  for (const t of r.clip.tracks) for (const v of t.values) if (!Number.isFinite(v)) finite = false;
-  out.push({
-    bones: r.skeleton.bones.length,
-    names: r.skeleton.bones.map((b) => b.name),
-    offsets: r.skeleton.bones.map((b) => b.position.length()),
-    frames: r.clip.tracks[0].times.length,
-    frame_time: r.clip.tracks[0].times[1] - r.clip.tracks[0].times[0],
-    finite,
-  });
-}
-console.log(JSON.stringify(out));
-"""
-
-
-def three_js() -> Path:
-    """A folder with three.js installed (npm, once) and the parsing script."""
-    if shutil.which("node") is None or shutil.which("npm") is None:
-        pytest.fail("node and npm are needed to check BVH files with three.js", pytrace=False)
-    pkg = THREE_DIR / "node_modules" / "three" / "package.json"
-    installed = pkg.is_file() and json.loads(pkg.read_text())["version"] == THREE_VERSION
-    if not installed:
-        THREE_DIR.mkdir(parents=True, exist_ok=True)
-        (THREE_DIR / "package.json").write_text('{"private": true}\n')
-        subprocess.run(
-            ["npm", "install", "--no-audit", "--no-fund", "--no-package-lock",
-             "--loglevel=error", f"three@{THREE_VERSION}"],
-            cwd=THREE_DIR, check=True, capture_output=True, timeout=300,
-        )  # fmt: skip
-    (THREE_DIR / "parse_bvh.mjs").write_text(NODE_SCRIPT)
-    return THREE_DIR
-
-
-def parse_with_three(paths: list[Path]) -> list[dict]:
-    d = three_js()
-    res = subprocess.run(
-        ["node", str(d / "parse_bvh.mjs"), *map(str, paths)],
-        cwd=d, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert res.returncode == 0, res.stderr
-    return json.loads(res.stdout)
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +38,7 @@ def generated(ckpt):
 
 
 def test_bvh_files_read_back_with_the_training_skeleton(ckpt, generated, tmp_path) -> None:
-    paths = export_generation(ckpt, generated, tmp_path / "walk.bvh", "bvh")
+    paths = export_generation(ckpt, generated, tmp_path / "walk.bvh", "bvh", layout="source")
     assert [p.name for p in paths] == ["walk_000.bvh", "walk_001.bvh"]
     sk = ckpt.representation.skeleton_
     motions = generation_motions(ckpt, generated)
@@ -113,35 +62,27 @@ def test_bvh_files_read_back_with_the_training_skeleton(ckpt, generated, tmp_pat
     assert not np.allclose(read_bvh(paths[0]).values, read_bvh(paths[1]).values)
 
 
-def test_three_js_parses_the_generated_files(ckpt, generated, tmp_path) -> None:
-    paths = export_generation(ckpt, generated, tmp_path / "walk.bvh", "bvh")
+def test_bvh_is_written_in_the_standard_layout_by_default(ckpt, generated, tmp_path) -> None:
+    paths = export_generation(ckpt, generated, tmp_path / "walk.bvh")
     sk = ckpt.representation.skeleton_
-    for info in parse_with_three(paths):
-        assert info["finite"]
-        assert info["frames"] == 60
-        assert abs(info["frame_time"] - 1 / ckpt.representation.fps_) < 1e-6
-        joints = [n for n in info["names"] if n != "ENDSITE"]
-        assert joints == sk.names and info["bones"] == sk.n_joints + len(sk.end_parents)
-        # three.js's bone offsets are the skeleton's (joints in file order, end sites after
-        # their joint)
-        ours = []
-        ends = {int(p): e for e, p in enumerate(sk.end_parents)}
-        for j in range(sk.n_joints):
-            ours.append(np.linalg.norm(sk.offsets[j]))
-            if j in ends:
-                ours.append(np.linalg.norm(sk.end_offsets[ends[j]]))
-        np.testing.assert_allclose(info["offsets"], ours, atol=1e-5)
-
-
-def test_three_js_rejects_a_truncated_file(ckpt, generated, tmp_path) -> None:
-    """The independent reader is a real check: it fails on a broken file."""
-    (path,) = export_generation(ckpt, generated, tmp_path / "one.bvh", "bvh")[:1]
-    bad = tmp_path / "bad.bvh"
-    bad.write_text(path.read_text()[:2000])
-    d = three_js()
-    res = subprocess.run(["node", str(d / "parse_bvh.mjs"), str(bad)], cwd=d,
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
-    assert res.returncode != 0
+    for p, m in zip(paths, generation_motions(ckpt, generated), strict=True):
+        back = read_bvh(p)
+        bsk = back.skeleton
+        assert is_standard(bsk) and bsk.names == sk.names
+        assert np.array_equal(bsk.parents, sk.parents)
+        assert bsk.channels[0][:3] == ("Xposition", "Yposition", "Zposition")
+        assert all(len(c) == 3 for c in bsk.channels[1:])
+        # the same figure, joint for joint (the root joint is re-placed under the hips)
+        got, want = back.positions(True), m.positions(True)
+        assert np.linalg.norm(got[:, 1:] - want[:, 1:], axis=-1).max() < 1e-4
+        hips = sk.index("Hips")
+        np.testing.assert_allclose(got[:, 0] + [0.0, bsk.offsets[hips][1], 0.0], got[:, hips])
+        assert 80.0 < bsk.offsets[hips][1] < 110.0 and abs(got[0, 0, 1]) < 15.0
+    # the source layout is the same walk in the training files' channels
+    (src,) = export_generation(ckpt, generated, tmp_path / "src.bvh", layout="source")[:1]
+    assert read_bvh(src).skeleton.same_structure(sk)
+    with pytest.raises(ConfigError, match="standard, source"):
+        export_generation(ckpt, generated, tmp_path / "x.bvh", layout="blender")
 
 
 def test_euler_angles_are_continuous_through_full_turns(ckpt, tmp_path) -> None:
@@ -151,22 +92,24 @@ def test_euler_angles_are_continuous_through_full_turns(ckpt, tmp_path) -> None:
     k = rep.dim_names_.index("root.heading_delta")
     rows[:, k] = (np.deg2rad(9.0) - rep.mean_[k]) / rep.std_[k]
     m = rows_to_motion(ckpt, rows, anchor=rows[0])
-    path = write_motion(tmp_path / "turn.bvh", m, "bvh")
-    back = read_bvh(path)
-    sk = back.skeleton
-    hips = sk.rotation_columns(rep.mover_)
-    rot = back.values[:, hips]
-    assert np.ptp(rot, axis=0).max() > 900.0  # the angles keep going beyond 360
-    # the rotation turns 9 degrees a frame, and no channel ever jumps by a half turn or more
-    # (a 360-degree flip, or the twin solution); near the middle angle's +-90 degrees the
-    # other two may swing (gimbal lock) while the rotation itself moves smoothly
-    R = sk.local_rotations(back.values)[:, rep.mover_]
-    step = Rotation.from_matrix(np.swapaxes(R[:-1], 1, 2) @ R[1:]).magnitude()
-    assert np.rad2deg(step).max() < 10.0
-    for j in range(sk.n_joints):
-        cols = sk.rotation_columns(j)
-        if cols:
-            assert np.abs(np.diff(back.values[:, cols], axis=0)).max() < 180.0
+    # the turn is in the moving joint (source layout: Hips) or the root (standard layout: the
+    # root joint turns with the heading)
+    for layout, turning in (("source", rep.mover_), ("standard", 0)):
+        path = write_motion(tmp_path / f"turn_{layout}.bvh", m, "bvh", layout)
+        back = read_bvh(path)
+        sk = back.skeleton
+        rot = back.values[:, sk.rotation_columns(turning)]
+        assert np.ptp(rot, axis=0).max() > 900.0  # the angles keep going beyond 360
+        # the rotation turns 9 degrees a frame, and no channel ever jumps by a half turn or
+        # more (a 360-degree flip, or the twin solution); near the middle angle's +-90 degrees
+        # the other two may swing (gimbal lock) while the rotation itself moves smoothly
+        R = sk.local_rotations(back.values)[:, turning]
+        step = Rotation.from_matrix(np.swapaxes(R[:-1], 1, 2) @ R[1:]).magnitude()
+        assert np.rad2deg(step).max() < 10.0
+        for j in range(sk.n_joints):
+            cols = sk.rotation_columns(j)
+            if cols:
+                assert np.abs(np.diff(back.values[:, cols], axis=0)).max() < 180.0
 
 
 def test_csv_export_is_the_moda_layout(ckpt, generated, tmp_path) -> None:
@@ -205,7 +148,11 @@ def test_position_models_write_csv_and_refuse_bvh(data_root: Path, tmp_path) -> 
     (path,) = export_generation(ck, gen, tmp_path / "pts.csv", "csv")
     skel = data_root / "moda" / "positions" / "ECU3.skel"
     back = read_position_csv(path, skel)
-    m = generation_motions(ck, gen)[0]
+    from affectmotion.generate.export import reference_bone_lengths
+    from affectmotion.mocap.positions import with_bone_lengths
+
+    # the export puts the points on the skeleton's bone lengths (tests/test_positions.py)
+    m = with_bone_lengths(generation_motions(ck, gen)[0], reference_bone_lengths(ck))
     np.testing.assert_allclose(back.positions, m.positions, atol=1e-4)
     with pytest.raises(ConfigError, match="format csv"):
         export_generation(ck, gen, tmp_path / "pts.bvh", "bvh")
@@ -221,3 +168,14 @@ def test_output_names_and_formats() -> None:
     assert format_of("x.bvh", "npy") == "npy" and format_of("x") == "bvh"
     with pytest.raises(ConfigError):
         format_of("x", "fbx")
+
+
+def test_a_standard_layout_file_seeds_like_the_source_layout(ckpt, generated, tmp_path) -> None:
+    """A generated file continues a walk (--seed-clip) the same in either layout."""
+    (std,) = export_generation(ckpt, generated, tmp_path / "std.bvh")[:1]
+    (src,) = export_generation(ckpt, generated, tmp_path / "src.bvh", layout="source")[:1]
+    sched = transition([0, 0], [0, 0], hold=5, frames=5)
+    a = generate(ckpt, sched, 10, rng=1, n_gibbs=5, seed_motion=read_bvh(std))
+    b = generate(ckpt, sched, 10, rng=1, n_gibbs=5, seed_motion=read_bvh(src))
+    np.testing.assert_allclose(a.seed_rows, b.seed_rows, atol=1e-4)
+    np.testing.assert_allclose(a.rows, b.rows, atol=1e-3)

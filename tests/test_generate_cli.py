@@ -11,7 +11,7 @@ from _generate_helpers import cache_dir, trained_checkpoint_path, walk_paths
 from affectmotion.cli.main import main
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.model.checkpoint import load_checkpoint
-from test_export import parse_with_three
+from test_threejs import check_plays_as_our_fk, play
 
 
 @pytest.fixture(scope="session")
@@ -31,11 +31,18 @@ def test_generate_writes_a_bvh_walk_that_two_readers_accept(model_path, tmp_path
     ck = load_checkpoint(model_path)
     sk = ck.representation.skeleton_
     assert m.n_frames == 90 and abs(m.fps - 30.0) < 1e-6
-    assert m.skeleton.same_structure(sk) and np.allclose(m.skeleton.offsets, sk.offsets, atol=1e-6)
+    # the standard layout (translation on the root only) of the training skeleton's joints
+    assert m.skeleton.names == sk.names and np.array_equal(m.skeleton.parents, sk.parents)
     assert np.all(np.isfinite(m.values))
-    (info,) = parse_with_three([out])
-    assert info["finite"] and info["frames"] == 90
-    assert info["bones"] == sk.n_joints + len(sk.end_parents)
+    (info,) = play([out])
+    check_plays_as_our_fk(out, info)  # three.js shows what our forward kinematics says
+    assert len(info["names"]) == sk.n_joints + len(sk.end_parents)
+    src = tmp_path / "src.bvh"  # --bvh-layout source: the training files' channels and offsets
+    assert run("--model", model_path, "--valence", 0.5, "--arousal", 1, "--frames", 90,
+               "--out", src, "--seed", 1, "--bvh-layout", "source") == 0  # fmt: skip
+    s = read_bvh(src)
+    assert s.skeleton.same_structure(sk) and np.allclose(s.skeleton.offsets, sk.offsets, atol=1e-6)
+    assert np.linalg.norm(s.positions()[:, 1:] - m.positions()[:, 1:], axis=-1).max() < 1e-4
     # the figure walks: its root moves over the ground
     hips = m.positions()[:, ck.representation.mover_]
     assert np.hypot(*(hips[-1, [0, 2]] - hips[0, [0, 2]])) > 30.0  # cm in 3 s

@@ -260,3 +260,98 @@ def test_cli_check_bad_csv_and_skel_print_one_line(good_rows, skel_path, tmp_pat
     assert main(["data", "check", str(bad_skel)]) == 2
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and f"{bad_skel}:2:" in err[0]
+
+
+# -- playable output: sidecar, skeleton beside, bone lengths (issue 20) --------------------------
+
+
+def _lengths(m: PointMotion) -> np.ndarray:
+    from affectmotion.mocap.positions import bone_lengths
+
+    return bone_lengths(m.positions, m.parents)[:, 1:]
+
+
+def test_written_csv_carries_its_rate_and_skeleton(moda_csv, tmp_path):
+    from affectmotion.mocap.files import read_motion
+    from affectmotion.mocap.positions import read_sidecar, write_point_skeleton
+
+    m = next(iter(moda_csv.values())).slice(0, 50)
+    m.fps = 30.0
+    out = tmp_path / "walk.csv"
+    skel = write_point_skeleton(tmp_path / "walk.skel", m.names, m.parents)
+    write_position_csv(out, m, skeleton=skel)
+    (tmp_path / "other.skel").write_text(skel.read_text())  # two .skel beside: the sidecar's wins
+    # the CSV stays in the MoDa layout: one frame per line, numbers only
+    assert np.loadtxt(out, delimiter=",").shape == (50, 102)
+    side = read_sidecar(out)
+    assert side is not None and side.fps == 30.0 and side.frames == 50 and side.skeleton == skel
+    back = read_motion(out, fps=120.0)  # a stated rate wins over a default, as BVH's does
+    assert back.fps == 30.0 and back.names == m.names
+    np.testing.assert_array_equal(back.parents, m.parents)
+    np.testing.assert_allclose(back.positions, m.positions, atol=1e-5)
+    (tmp_path / "walk.csv.json").unlink()  # without the sidecar: walk.skel (its own stem), 120
+    assert read_position_csv(out).fps == 120.0 and read_position_csv(out, fps=25).fps == 25
+
+
+@pytest.mark.parametrize(
+    ("text", "pattern"),
+    [
+        ("{not json", "not a readable JSON sidecar"),
+        ('{"fps": 30}', "not a position CSV sidecar"),
+        ('{"format": "affectmotion-position-csv", "fps": "30"}', '"fps" must be a number'),
+        ('{"format": "affectmotion-position-csv", "fps": 0}', "fps"),
+        ('{"format": "affectmotion-position-csv", "fps": 30, "skeleton": "gone.skel"}', "gone"),
+        ('{"format": "affectmotion-position-csv", "fps": 30, "frames": 7}', "has 10 frames"),
+    ],
+)
+def test_bad_sidecars_name_the_file(good_rows, skel_path, tmp_path, text, pattern):
+    csv = tmp_path / "take.csv"
+    csv.write_text("\n".join(good_rows[:10]) + "\n")
+    (tmp_path / "take.csv.json").write_text(text)
+    (tmp_path / "take.skel").write_bytes(skel_path.read_bytes())
+    with pytest.raises(MocapFormatError, match=pattern) as info:
+        read_position_csv(csv)
+    assert "take.csv" in str(info.value)
+
+
+def test_bone_lengths_are_set_from_the_root_outwards(moda_csv):
+    from affectmotion.mocap.positions import with_bone_lengths
+
+    m = next(iter(moda_csv.values())).slice(0, 40)
+    rng = np.random.default_rng(0)
+    noisy = PointMotion(m.names, m.parents, m.positions + rng.normal(0, 0.3, m.positions.shape), 30)
+    target = np.median(_lengths(m), axis=0)
+    assert np.ptp(_lengths(noisy), axis=0).max() > 0.5
+    fixed = with_bone_lengths(noisy, np.concatenate([[0.0], target]))
+    np.testing.assert_allclose(_lengths(fixed), np.broadcast_to(target, (40, 33)), atol=1e-9)
+    np.testing.assert_array_equal(fixed.positions[:, 0], noisy.positions[:, 0])  # root stays
+    child = np.arange(1, 34)
+    before = noisy.positions[:, child] - noisy.positions[:, m.parents[child]]
+    after = fixed.positions[:, child] - fixed.positions[:, m.parents[child]]
+    norms = np.linalg.norm(before, axis=-1) * np.linalg.norm(after, axis=-1)
+    cos = (before * after).sum(-1) / norms
+    assert cos.min() > 1 - 1e-12  # every bone keeps its direction
+
+
+def test_generated_moda_csv_plays_with_the_recorded_bones(moda_csv, tmp_path, capsys):
+    from affectmotion.cli.main import main
+    from affectmotion.mocap.files import read_motion
+
+    out = tmp_path / "x.csv"
+    args = ["generate", "--model", "moda-positions", "--valence", "0.5", "--arousal", "0.5"]
+    assert main([*args, "--frames", "90", "--seed", "1", "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.csv", "x.csv.json", "x.skel"]
+    m = read_motion(out)
+    assert m.fps == 30.0 and m.n_frames == 90 and len(m.names) == 34
+    recorded = np.median(np.concatenate([_lengths(r) for r in moda_csv.values()]), axis=0)
+    L = _lengths(m)
+    assert np.ptp(L, axis=0).max() < 1e-4  # no drift within the clip (was 1.9 in)
+    assert np.abs(L / recorded - 1).max() < 1e-3  # the recorded lengths (was up to 40% off)
+    assert main(["data", "check", str(out)]) == 0
+    row = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith(str(out)))
+    assert row.split()[1:4] == ["csv", "90", "30"]
+    # a position model cannot write BVH: an error naming what it can write, and nothing written
+    assert main([*args, "--frames", "10", "--out", str(tmp_path / "y.bvh"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "y.bvh" in err and "csv" in err and "npy" in err
+    assert not list(tmp_path.glob("y*"))

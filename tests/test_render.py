@@ -409,3 +409,30 @@ def test_corpus_clips_render_with_their_affect_labels(walk):
     assert clip.title == "tired" and clip.units_per_metre == 100.0
     texts = label_texts(clip, np.array([0, 16]))
     assert texts == ["v=+0.0 a=-1.0"] * 2
+
+
+def test_generated_moda_csv_plays_at_its_own_rate(tmp_path: Path, data_root: Path, capsys):
+    """A generated MoDa CSV plays frames/30 seconds (its sidecar's rate); a CSV without a
+    sidecar takes --skel and --fps (else 120 fps, the MoDa captures' rate)."""
+    csv = tmp_path / "gen" / "walk.csv"
+    csv.parent.mkdir()
+    make = ["generate", "--model", "moda-positions", "--valence", "0", "--arousal", "0.5"]
+    assert main([*make, "--frames", "60", "--seed", "3", "--out", str(csv), "--quiet"]) == 0
+    mp4 = tmp_path / "walk.mp4"
+    assert main(["render", str(csv), "--out", str(mp4), "--size", "160x120", "--quiet"]) == 0
+    meta = iio.immeta(mp4)
+    assert meta["fps"] == pytest.approx(30.0) and iio.imread(mp4, index=None).shape[0] == 60
+    bare = tmp_path / "bare" / "walk.csv"  # the CSV alone: no sidecar, no .skel beside
+    bare.parent.mkdir()
+    bare.write_bytes(csv.read_bytes())
+    gif = tmp_path / "bare.gif"
+    small = ["render", str(bare), "--out", str(gif), "--size", "160x120", "--quiet"]
+    assert main(small) == 2
+    assert "needs a skeleton" in capsys.readouterr().err
+    skel = ["--skel", str(data_root / "moda/positions/ECU3.skel")]
+    assert main([*small, *skel]) == 0
+    assert iio.imread(gif, index=None).shape[0] == 15  # taken as 120 fps: 0.5 s
+    assert main([*small, *skel, "--fps", "30"]) == 0
+    assert iio.imread(gif, index=None).shape[0] == 60  # 2 s at 30 fps
+    assert main([*small, *skel, "--fps", "0"]) == 2
+    assert "--fps" in capsys.readouterr().err

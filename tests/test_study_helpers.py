@@ -81,7 +81,14 @@ def make_study(
 class ServerProcess:
     """``affectmotion study serve STUDY --port 0`` on 127.0.0.1 in a subprocess."""
 
-    def __init__(self, study_dir: Path, db: Path, seed: int = 1, admin: str | None = ADMIN_TOKEN):
+    def __init__(
+        self,
+        study_dir: Path,
+        db: Path,
+        seed: int = 1,
+        admin: str | None = ADMIN_TOKEN,
+        extra: tuple[str, ...] = (),
+    ):
         cmd = [
             sys.executable,
             "-m",
@@ -100,6 +107,7 @@ class ServerProcess:
         ]
         if admin:
             cmd += ["--admin-token", admin]
+        cmd += list(extra)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.db = db
         self.proc = subprocess.Popen(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
@@ -110,3 +111,49 @@ def test_prepare_renders_real_clips_under_neutral_names(tmp_path, data_root, cap
     # An existing study is not overwritten without --force.
     assert main(argv) == 2
     assert "--force" in capsys.readouterr().err
+
+
+def test_generated_clips_are_never_labelled_recorded_by_default(tmp_path, data_root, capsys):
+    """A clip outside the data root whose kind nothing gives is refused before any render;
+    ``--recorded`` / ``--generated`` / ``--kind`` / the CSV's ``source_kind`` give it."""
+    d1 = data_root / "bandai" / "dataset-1" / "data"
+    recorded = d1 / "dataset-1_walk_happy_001.bvh"
+    gen = tmp_path / "gen"
+    gen.mkdir()
+    write_bvh(gen / "HVLA_000.bvh", read_bvh(d1 / "dataset-1_walk_proud_001.bvh").slice(0, 20))
+    study = tmp_path / "study"
+    cut = ["--max-seconds", "0.3", "--seed", "1", "--format", "gif"]
+
+    assert main(["study", "prepare", "--clips", str(recorded), str(gen), "--out", str(study)]) == 2
+    err = capsys.readouterr().err
+    assert "HVLA_000.bvh" in err and "--generated" in err and "source_kind" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not study.exists()  # refused before anything was written
+
+    argv = ["study", "prepare", "--recorded", str(recorded), "--generated", str(gen)]
+    assert main([*argv, "--out", str(study), *cut]) == 0
+    assert "prepared 2 clips (1 recorded, 1 generated)" in capsys.readouterr().out
+    kinds = {Path(c.original_path).name: c.source_kind for c in load_manifest(study).clips}
+    assert kinds == {recorded.name: "recorded", "HVLA_000.bvh": "generated"}
+    # the label still comes from the name (zone code HVLA: valence +1, arousal -1)
+    clip = next(c for c in load_manifest(study).clips if c.source_kind == "generated")
+    assert (clip.valence, clip.arousal) == (1.0, -1.0)
+
+    # --kind covers the --clips; a clip inside the data root is a recording without being told
+    argv = ["study", "prepare", "--clips", str(gen), "--kind", "generated"]
+    assert main([*argv, "--recorded", str(recorded), "--out", str(tmp_path / "s2"), *cut]) == 0
+    assert "(1 recorded, 1 generated)" in capsys.readouterr().out
+    assert (
+        main(["study", "prepare", "--clips", str(recorded), "--out", str(tmp_path / "s3"), *cut])
+        == 0
+    )
+    assert "(1 recorded, 0 generated)" in capsys.readouterr().out
+
+    # a label CSV that contradicts the group is an error naming both
+    labels = tmp_path / "labels.csv"
+    labels.write_text("path,valence,arousal,source_kind\ngen/HVLA_000.bvh,1,-1,recorded\n")
+    argv = ["study", "prepare", "--generated", str(gen), "--labels", str(labels)]
+    assert main([*argv, "--out", str(tmp_path / "s4"), *cut]) == 2
+    err = capsys.readouterr().err
+    assert "--generated" in err and "already recorded" in err
+    assert not (tmp_path / "s4").exists()

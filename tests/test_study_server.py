@@ -337,3 +337,84 @@ def test_fifty_concurrent_participants_lose_and_duplicate_nothing(tmp_path) -> N
     assert len(orders) > 10  # orders are randomised per participant
     finished = db_rows(srv.db, "SELECT COUNT(*) FROM participants WHERE finished_utc IS NOT NULL")
     assert finished[0][0] == n
+
+
+def test_malformed_numbers_get_a_400_never_a_500(server) -> None:
+    """A rating number that is no grid number (a 500-digit integer: ``OverflowError`` in a
+    float; 1e999; a string, bool, object, list, null) is a 400 with a JSON error, nothing
+    stored, and the server goes on."""
+    token, state = new_participant(server)
+    clip = state["clip"]["id"]
+    n0 = count_ratings(server.db)
+    big = "9" * 500
+    cases = {
+        big: "outside_grid",
+        "-" + big: "outside_grid",
+        "1e999": "bad_value",  # JSON's float: inf
+        "-1e999": "bad_value",
+        "NaN": "bad_json",
+        "Infinity": "bad_json",
+        '"0.5"': "bad_value",
+        "true": "bad_value",
+        "null": "bad_value",
+        '{"v": 0.5}': "bad_value",
+        "[0.5]": "bad_value",
+        "2": "outside_grid",
+    }
+    for text, code in cases.items():
+        for key in ("valence", "arousal"):
+            other = "arousal" if key == "valence" else "valence"
+            raw = f'{{"clip_id": "{clip}", "{key}": {text}, "{other}": 0}}'.encode()
+            status, data, headers = request(
+                server.url + "/api/rating",
+                "POST",
+                token=token,
+                raw=raw,
+                headers={"Content-Type": "application/json"},
+            )
+            assert headers["Content-Type"].startswith("application/json"), (text, data)
+            assert (status, data["error"]) == (400, code), (key, text, data)
+            assert key in data["message"] or code == "bad_json"
+    assert count_ratings(server.db) == n0
+    good = {"clip_id": clip, "valence": 0.25, "arousal": -0.5}
+    assert request(server.url + "/api/rating", "POST", good, token)[0] == 200
+
+
+def test_new_sessions_are_limited_per_address(tmp_path) -> None:
+    """3,000 anonymous sessions in a few seconds are not possible: one address gets
+    ``--sessions-per-minute`` (default 60) new ones, then 429 with ``Retry-After``; a
+    participant who already has a session continues as before."""
+    make_study(tmp_path)
+    srv = ServerProcess(tmp_path, tmp_path / "db.sqlite")
+    try:
+        answers = [request(srv.url + "/api/session", "POST", {"consent": True}) for _ in range(90)]
+    finally:
+        srv.stop()
+    ok = [data["token"] for status, data, _ in answers if status == 200]
+    refused = [(data, headers) for status, data, headers in answers if status == 429]
+    assert 60 <= len(ok) <= 66 and len(ok) + len(refused) == 90
+    assert db_rows(srv.db, "SELECT COUNT(*) FROM participants")[0][0] == len(ok)
+    data, headers = refused[-1]
+    assert data["error"] == "too_many_requests" and "60 a minute" in data["message"]
+    assert int(headers["Retry-After"]) >= 1
+
+    srv = ServerProcess(tmp_path, tmp_path / "db2.sqlite", extra=("--sessions-per-minute", "3"))
+    try:
+        first = [request(srv.url + "/api/session", "POST", {"consent": True}) for _ in range(4)]
+        token = first[0][1]["token"]
+        again = request(srv.url + "/api/session", "POST", {"consent": True}, token)
+        state = request(srv.url + "/api/state", token=token)
+    finally:
+        srv.stop()
+    assert [status for status, _, _ in first] == [200, 200, 200, 429]
+    assert 15 <= int(first[3][2]["Retry-After"]) <= 20  # one new session every 20 s
+    assert again[0] == 200 and again[1]["token"] == token  # the same participant goes on
+    assert state[0] == 200
+
+
+def test_a_bad_session_limit_is_a_one_line_error(tmp_path, capsys) -> None:
+    from affectmotion.cli.main import main
+
+    make_study(tmp_path)
+    assert main(["study", "serve", str(tmp_path), "--sessions-per-minute", "-1"]) == 2
+    assert "--sessions-per-minute must be a whole number >= 0" in capsys.readouterr().err

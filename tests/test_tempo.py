@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _generate_helpers import walk_clips, walk_paths, walks_manifest
+from _generate_helpers import OUTSIDE, walk_clips, walk_paths, walks_manifest
 from affectmotion.affect import AffectTable, ContextCoding
 from affectmotion.cli.main import main
 from affectmotion.corpus.tempo import TEMPO, TempoScale, add_tempo, clip_speed, tempo_table
@@ -126,7 +126,7 @@ def tempo_model(data_root: Path, tmp_path_factory) -> Path:
     sizes = {("model", "n_hidden"): 24, ("model", "n_factors"): 16, ("train", "epochs"): 4}
     more = {("data", "holdout"): ["none"], ("train", "eval_every"): 0}
     config = load_config("paper").with_overrides(sizes | more | TEMPO_MODEL)
-    train(str(walks_manifest(data_root, tmp)), config, out=out)
+    train(str(walks_manifest(data_root, tmp)), config, out=out, allow_outside=True)
     return out
 
 
@@ -268,9 +268,9 @@ def test_a_tempo_run_resumes_to_the_weights_of_one_longer_run(data_root: Path, t
     context = {("data", "context"): ["valence", "arousal", TEMPO]}
     config = load_config("small").with_overrides(sizes | context)
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
-    train(manifest, config.with_overrides({("train", "epochs"): 2}), seed=2, out=a)
-    resume(a, overrides={("train", "epochs"): 3})
-    train(manifest, config.with_overrides({("train", "epochs"): 3}), seed=2, out=b)
+    train(manifest, config.with_overrides({("train", "epochs"): 2}), seed=2, out=a, **OUTSIDE)
+    resume(a, overrides={("train", "epochs"): 3}, **OUTSIDE)
+    train(manifest, config.with_overrides({("train", "epochs"): 3}), seed=2, out=b, **OUTSIDE)
     ca, cb = load_checkpoint(a), load_checkpoint(b)
     for k, w in cb.model.to_arrays().items():
         np.testing.assert_array_equal(ca.model.params[k], w, err_msg=k)

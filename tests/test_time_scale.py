@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _generate_helpers import walk_clips, walks_manifest
+from _generate_helpers import OUTSIDE, walk_clips, walks_manifest
 from affectmotion.corpus import time_scaled
 from affectmotion.corpus.tempo import TEMPO, add_tempo, clip_speed, tempo_table
 from affectmotion.errors import ConfigError
@@ -56,7 +56,7 @@ def scaled_model(data_root: Path, tmp_path_factory) -> Path:
     more = {("data", "holdout"): ["*_002"], ("train", "eval_every"): 0}
     more |= {("data", "time_scales"): [0.8, 1.2]}
     config = load_config("paper").with_overrides(sizes | more | TEMPO_MODEL)
-    train(str(walks_manifest(data_root, tmp)), config, out=out)
+    train(str(walks_manifest(data_root, tmp)), config, out=out, allow_outside=True)
     return out
 
 
@@ -88,9 +88,9 @@ def test_a_time_scaled_run_resumes_on_the_same_copies(data_root: Path, tmp_path:
     sizes = {("model", "n_hidden"): 8, ("model", "n_factors"): 4}
     config = load_config("small").with_overrides(sizes | {("data", "time_scales"): [1.3]})
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
-    train(manifest, config.with_overrides({("train", "epochs"): 1}), seed=1, out=a)
-    resume(a, overrides={("train", "epochs"): 2})
-    train(manifest, config.with_overrides({("train", "epochs"): 2}), seed=1, out=b)
+    train(manifest, config.with_overrides({("train", "epochs"): 1}), seed=1, out=a, **OUTSIDE)
+    resume(a, overrides={("train", "epochs"): 2}, **OUTSIDE)
+    train(manifest, config.with_overrides({("train", "epochs"): 2}), seed=1, out=b, **OUTSIDE)
     ca, cb = load_checkpoint(a), load_checkpoint(b)
     assert any(n.endswith("@x1.3") for n in ca.meta.train_clips)
     for k, w in cb.model.to_arrays().items():

@@ -397,10 +397,12 @@ def test_cli_train_then_resume_equals_one_longer_run(
         "8",
         "--holdout",
         "*normal_002",
+        "--allow-outside-paths",  # the manifest lists the shared data's files
     ]
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     assert main([*common, "--out", str(a), "--epochs", "2", "--seed", "3"]) == 0
-    assert main(["train", "--out", str(a), "--resume", "--epochs", "3", "--quiet"]) == 0
+    resume_a = ["train", "--out", str(a), "--resume", "--epochs", "3", "--quiet"]
+    assert main([*resume_a, "--allow-outside-paths"]) == 0
     assert main([*common, "--out", str(b), "--epochs", "3", "--seed", "3"]) == 0
     ca, cb = load_checkpoint(a), load_checkpoint(b)
     for k, w in cb.model.to_arrays().items():
@@ -427,7 +429,7 @@ def test_a_context_constant_model_trains_generates_and_resumes(
 
     out = tmp_path / "cc.npz"
     config = small(train__epochs=2, model__context_constant=True, train__context_noise_std=0.3)
-    ck = train(str(manifest), config, out=out)
+    ck = train(str(manifest), config, out=out, allow_outside=True)
     assert ck.context.constant and ck.model.config.n_context == 3
     assert ck.model.params["Wy"].shape[0] == 3  # one more gate row: the gates' constant part
     assert ck.config["model"]["context_constant"] is True
@@ -435,7 +437,7 @@ def test_a_context_constant_model_trains_generates_and_resumes(
     agent = Agent(ck, rng=1)
     poses = [agent.step(-1.0, 0.5) for _ in range(8)]
     assert all(np.isfinite(p.rotations).all() for p in poses)
-    again = resume(out, overrides={("train", "epochs"): 3})
+    again = resume(out, overrides={("train", "epochs"): 3}, allow_outside=True)
     assert again.context.constant and load_checkpoint(out).train_state.epoch == 3
 
 
@@ -468,9 +470,15 @@ def test_cli_errors(manifest: Path, tmp_path: Path, capsys) -> None:
                 str(tmp_path / "x.npz"),
                 "--holdout",
                 "nothing-like-this",
+                "--allow-outside-paths",
                 "--quiet",
             ]
         )
         == 2
     )
     assert "matches no clip" in capsys.readouterr().err
+    # a manifest listing files outside its folder needs --allow-outside-paths
+    assert main(["train", "--corpus", str(manifest), "--out", str(tmp_path / "y.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "walks.csv:2: file" in err and "--allow-outside-paths" in err
+    assert not (tmp_path / "y.npz").exists()

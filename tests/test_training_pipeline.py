@@ -86,12 +86,13 @@ def test_train_in_memory_equals_the_cli_run(walks, data_root: Path, tmp_path: Pa
     """The library and ``affectmotion train`` on the same manifest and seed: the same arrays."""
     manifest = walks_manifest(data_root, tmp_path)
     config = load_config("small").with_overrides(TINY)
-    ck = train(str(manifest), config, seed=3)  # nothing written
+    ck = train(str(manifest), config, seed=3, allow_outside=True)  # nothing written
     assert not list(tmp_path.glob("*.npz")) and ck.train_state.finished
     assert ck.config["seed"] == 3 and ck.meta.corpus == str(manifest)
     assert ck.meta.seed_vetting["seconds"] == 10.0
     out = tmp_path / "cli.npz"
     args = ["train", "--corpus", str(manifest), "--config", "small", "--out", str(out)]
+    args += ["--allow-outside-paths"]
     args += ["--hidden", "8", "--factors", "4", "--epochs", "1", "--holdout", "none"]
     assert main([*args, "--seed", "3", "--quiet"]) == 0
     cli = load_checkpoint(out)

@@ -5,6 +5,7 @@ dropped, a window it walks on from is kept, and ``training.train`` / ``vet-seeds
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,8 @@ def test_the_window_the_model_freezes_from_is_dropped(tempo, reference, data_roo
     record = json.loads(json.dumps(v.summary()))
     assert record["dropped"] == {"HVNA": ["proud_002@0 at (+1.5, -1.5)"]}
     assert v.lines() == [
-        "HVNA: 1 of 2 seed windows kept; dropped proud_002@0 (stopped at (+1.5, -1.5))"
+        "HVNA: 1 of 2 seed windows kept; dropped proud_002@0 (stopped at (+1.5, -1.5))",
+        "seed vetting (10 s at 2 states): kept 1 of 2 windows in 1 zone; dropped 1 in HVNA",
     ]
 
 
@@ -64,9 +66,14 @@ def test_a_zone_none_of_whose_windows_pass_keeps_them_all(tempo, reference, data
     seeds = proud_seeds(tempo, data_root, [("002", 0)])
     v = vet_seeds(tempo, reference, seeds, states=[CORNER])
     assert v.kept_all == ["HVNA"] and v.seeds["HVNA"] is seeds["HVNA"]
+    # nothing to choose between: said plainly, not as a failure
     assert v.lines() == [
-        "HVNA: none of the 1 seed windows kept walking at (+1.5, -1.5), so all are kept"
+        "HVNA: 1 of 1 seed windows kept (as trained: none walks on at every state it seeds, "
+        "none preferred)",
+        "seed vetting (10 s at 1 state): kept 1 of 1 window in 1 zone; dropped none; "
+        "1 zone kept as trained (none preferred)",
     ]
+    assert not any("fail" in line or "so all are kept" in line for line in v.lines())
     off = vet_seeds(tempo, None, seeds, seconds=0)
     assert off.skipped and off.seeds == seeds and not off.dropped
 
@@ -90,13 +97,26 @@ def test_train_vets_and_vet_seeds_writes_a_copy(data_root: Path, tmp_path: Path,
     for zone, n in tried.items():  # a kept window was not dropped, unless the zone kept all
         assert n + (0 if zone in record["kept_all"] else dropped.get(zone, 0)) == 4
     capsys.readouterr()
-    cmd = ["vet-seeds", "--model", str(out), "--data", str(data_root), "--out"]
+    cmd = ["vet-seeds", "--model", str(out), "--data", str(data_root), "--allow-outside-paths"]
+    cmd += ["--out"]
     assert main([*cmd, str(out)]) == 2
     assert "is the model itself" in capsys.readouterr().err
     copy = tmp_path / "vetted.npz"
     assert main([*cmd, str(copy), "--seconds", "2"]) == 0
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out
     assert f"wrote {copy}" in printed and "seed windows kept" in printed
+    # a plain summary, never a line that reads as a failure; progress bars while it runs
+    summary = re.search(
+        r"seed vetting \(2 s at 17 states\): kept (\d+) of (\d+) windows in (\d+) zones; "
+        r"dropped (none|\d+ in [A-Z, ]+)",
+        printed,
+    )
+    assert summary, printed
+    assert int(summary[1]) == sum(len(s) for s in load_checkpoint(copy).seeds.values())
+    assert int(summary[2]) == sum(tried.values()) and int(summary[3]) == len(tried)
+    assert "so all are kept" not in printed and "none of the" not in printed
+    assert "vetting" in captured.err and "checking seed probes" in captured.err
     vetted = load_checkpoint(copy)
     assert vetted.meta.seed_vetting["seconds"] == 2.0
     for k, w in ck.model.to_arrays().items():

@@ -9,12 +9,7 @@ A BVH file chosen in the page or dropped on it is played.
 from __future__ import annotations
 
 import base64
-import contextlib
 import io
-import os
-import re
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,48 +19,15 @@ import pytest
 from PIL import Image
 
 from _browser import launch_chromium
+from _serve import serving
 from test_web_model import web_model_path
 
 FPS = 30
 
 
-@contextlib.contextmanager
-def serving(model: str) -> Iterator[str]:
-    """``affectmotion serve --model MODEL`` in a subprocess; yields its URL."""
-    cmd = [sys.executable, "-m", "affectmotion.cli", "serve", "--model", model]
-    cmd += ["--port", "0", "--seed", "7", "--fps", str(FPS)]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
-    )
-    url = None
-    lines = []
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        lines.append(line)
-        m = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
-        if m:
-            url = m.group(1)
-            break
-    if url is None:
-        proc.kill()
-        pytest.fail("affectmotion serve did not start:\n" + "".join(lines))
-    try:
-        yield url
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-
-
 @pytest.fixture(scope="module")
 def server_url(tmp_path_factory, data_root) -> Iterator[str]:
-    with serving(str(web_model_path(tmp_path_factory, data_root))) as url:
+    with serving(str(web_model_path(tmp_path_factory, data_root)), fps=FPS) as url:
         yield url
 
 

@@ -50,7 +50,7 @@ def build_web_model(out: Path, data_root: Path) -> Path:
     before = blas_threads()
     limit_blas_threads(1)
     try:
-        train(str(manifest), config, seed=WEB_MODEL_SEED, out=out)
+        train(str(manifest), config, seed=WEB_MODEL_SEED, out=out, allow_outside=True)
     finally:
         for library, n in before.items():
             limit_blas_threads(n, [library])

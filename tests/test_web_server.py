@@ -2,7 +2,8 @@
 
 Frames stream at the hub's rate, several clients get their own agents, steering changes what
 is streamed, and nothing a client sends (garbage, NaN, huge values, binary, oversized frames,
-abrupt disconnects) takes the server down or disturbs the other clients.
+abrupt disconnects) takes the server down or disturbs the other clients (floods:
+tests/test_web_budget.py).
 """
 
 from __future__ import annotations
@@ -223,11 +224,18 @@ def test_malformed_messages_never_break_the_server(checkpoint) -> None:
             frames, _ = await collect(ws, 100)
             assert np.isfinite(np.stack([f[4] for f in frames])).all()
             assert frames[-1][1] == pytest.approx(-3.0) and frames[-1][2] == pytest.approx(3.0)
-            # a flood of garbage is answered at a bounded rate and the stream goes on
-            for _ in range(500):
-                await ws.send_str("garbage")
-            await collect(ws, 10)
+            # a flood of garbage: answered until the client's allowance of malformed messages
+            # is spent, then that connection is closed with the reason (tests/test_web_budget)
+            with contextlib.suppress(ConnectionError):
+                for _ in range(1500):  # more than FLOOD_SECONDS of its rate
+                    await ws.send_str("garbage")
+            while not ws.closed:
+                await ws.receive(timeout=10)
+            assert ws.close_code == aiohttp.WSCloseCode.POLICY_VIOLATION
+            await collect(bystander, 10)
             # a frame above the hard limit closes only that connection
+            ws = await http.ws_connect(url + "/ws")
+            await hello_of(ws)
             await ws.send_str("x" * (2 * 1024 * 1024))
             deadline = time.monotonic() + 10
             while time.monotonic() < deadline:

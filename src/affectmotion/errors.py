@@ -31,3 +31,8 @@ class ConfigError(AffectMotionError):
 
 class DataNotFoundError(AffectMotionError):
     """A corpus or data root could not be found."""
+
+
+class OutputError(AffectMotionError):
+    """An output file or folder cannot be written (read-only, disk full, a parent that is a
+    file, no permission); the message names the path and the reason."""

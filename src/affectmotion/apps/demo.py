@@ -13,7 +13,7 @@ import numpy as np
 
 from affectmotion.affect import PAPER_TRANSITIONS, ZONES, zone_centre
 from affectmotion.apps.render import RenderClip, render_clips, render_strip
-from affectmotion.atomic import atomic_write_text
+from affectmotion.atomic import atomic_write_text, ensure_dir
 from affectmotion.generate import constant, generate, generation_motions, transition, write_motion
 from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
 from affectmotion.pretrained import resolve_model
@@ -47,7 +47,7 @@ def run_demo(
     t0 = time.perf_counter()
     out = Path(out_dir)
     for sub in ("zones", "transitions", "exaggeration"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
+        ensure_dir(out / sub)
     ckpt = load_checkpoint(resolve_model(model))
     res = DemoResult(out)
     rng = np.random.default_rng(seed)

@@ -5,12 +5,14 @@ error answers, :func:`error`; every response gets the security headers) and the 
 (``GET /`` the page's ``index.html``, ``GET /static/{name}`` only the files named); each app
 adds its own routes. :func:`in_thread` runs a blocking call in the default thread pool, and
 :func:`serve` serves an app until Ctrl-C or SIGTERM (a service manager's stop), cleaning up.
+:class:`RateLimiter` limits how often one client (a remote address) may do something costly.
 """
 
 from __future__ import annotations
 
 import asyncio
 import functools
+import math
 import signal
 import sys
 import threading
@@ -36,6 +38,49 @@ BODY_LIMIT = web.AppKey("body_limit", int)
 def error(status: int, code: str, message: str) -> web.Response:
     """A JSON error response ``{"error": code, "message": message}``."""
     return web.json_response({"error": code, "message": message}, status=status)
+
+
+class RateLimiter:
+    """A token bucket per client key (a remote address): ``per_minute`` events a minute, in
+    bursts of up to ``burst`` (default ``per_minute``). :meth:`wait` takes one event and says
+    how long the caller must wait before the next would be allowed (0: allowed now)."""
+
+    #: Keys remembered at most; past this, buckets that are full again are forgotten.
+    MAX_KEYS = 10000
+
+    def __init__(self, per_minute: float, burst: float | None = None) -> None:
+        if not (per_minute > 0 and (burst is None or burst >= 1)):
+            raise ValueError(f"a rate limit needs per_minute > 0, burst >= 1: {per_minute}")
+        self.rate = per_minute / 60.0
+        self.burst = float(per_minute if burst is None else burst)
+        self._buckets: dict[str, tuple[float, float]] = {}  # key -> (tokens, at)
+
+    def wait(self, key: str, now: float) -> float:
+        """Take one event for ``key`` at time ``now`` (seconds): 0.0 if allowed, else the
+        seconds until one is (nothing is taken then)."""
+        tokens, at = self._buckets.get(key, (self.burst, now))
+        tokens = min(self.burst, tokens + (now - at) * self.rate)
+        if tokens < 1.0:
+            self._buckets[key] = (tokens, now)
+            return (1.0 - tokens) / self.rate
+        if len(self._buckets) >= self.MAX_KEYS and key not in self._buckets:
+            self._forget_full(now)
+        self._buckets[key] = (tokens - 1.0, now)
+        return 0.0
+
+    def _forget_full(self, now: float) -> None:
+        full = [
+            k for k, (t, at) in self._buckets.items() if t + (now - at) * self.rate >= self.burst
+        ]
+        for k in full:
+            del self._buckets[k]
+
+
+def too_many(message: str, retry_after: float) -> web.Response:
+    """The 429 answer, with ``Retry-After`` (whole seconds, at least 1)."""
+    response = error(429, "too_many_requests", message)
+    response.headers["Retry-After"] = str(max(1, math.ceil(retry_after)))
+    return response
 
 
 def too_large(request: web.Request) -> web.Response:

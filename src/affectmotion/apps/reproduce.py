@@ -22,7 +22,7 @@ from affectmotion.affect import PAPER_TRANSITIONS, zone_centre
 from affectmotion.apps.render import RenderClip, render_clips, render_strip
 from affectmotion.apps.reproduce_report import report_markdown
 from affectmotion.apps.study import stats
-from affectmotion.atomic import atomic_write_text
+from affectmotion.atomic import atomic_write_text, ensure_dir
 from affectmotion.corpus import Clip, load_corpus
 from affectmotion.errors import ConfigError
 from affectmotion.evaluate.body import DEFAULT_FPS
@@ -100,7 +100,7 @@ def reproduce_paper(
     ``model``."""
     check_clips_per_zone(clips_per_zone)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    ensure_dir(out)
     rng = np.random.default_rng(seed)
     model_path = resolve_model(model)
     ckpt = load_checkpoint(model_path)

@@ -24,7 +24,7 @@ Subparsers = argparse._SubParsersAction
 #: A command's action: the parsed arguments in, the exit status out.
 Run = Callable[[argparse.Namespace], int]
 
-MODEL_HELP = "checkpoint file or shipped model name (default: the shipped bandai-walk model)"
+MODEL_HELP = "checkpoint file, or a shipped model: {models}"
 DATA_HELP = "data root (default: $AFFECTMOTION_DATA or ../shared/data)"
 
 
@@ -50,9 +50,16 @@ def add_command(
     return parser
 
 
-def add_model_option(parser: argparse.ArgumentParser, help: str = MODEL_HELP) -> None:
-    """``--model M``: a checkpoint file or a shipped model's name; None for the default."""
-    parser.add_argument("--model", metavar="M", default=None, help=help)
+def add_model_option(
+    parser: argparse.ArgumentParser, help: str = MODEL_HELP, required: bool = False
+) -> None:
+    """``--model M``: a checkpoint file or a shipped model's name; None for the default. The
+    shipped models are listed from :data:`affectmotion.pretrained.MODELS` where ``help`` says
+    ``{models}`` (the default marked unless ``required``)."""
+    from affectmotion.pretrained import model_names
+
+    text = help.replace("{models}", model_names(mark_default=not required))
+    parser.add_argument("--model", metavar="M", default=None, required=required, help=text)
 
 
 def add_data_option(parser: argparse.ArgumentParser, help: str = DATA_HELP) -> None:
@@ -79,6 +86,23 @@ def add_quiet_option(parser: argparse.ArgumentParser, help: str = "no progress b
     parser.add_argument("--quiet", action="store_true", help=help)
 
 
+def add_manifest_options(parser: argparse.ArgumentParser) -> None:
+    """``--allow-outside-paths``, ``--allow-duplicates``: relax a CSV manifest's rules (files
+    inside its folder, each listed once); as ``allow_outside``, ``allow_duplicates``."""
+    parser.add_argument(
+        "--allow-outside-paths",
+        dest="allow_outside",
+        action="store_true",
+        help="let a manifest list files outside its folder (../, absolute paths, symlinks out)",
+    )
+    parser.add_argument(
+        "--allow-duplicates",
+        dest="allow_duplicates",
+        action="store_true",
+        help="let a manifest list the same file more than once",
+    )
+
+
 def options(args: argparse.Namespace, *names: str) -> dict[str, object]:
     """The options ``names`` of ``args`` as keyword arguments, for a library call whose
     parameters are named as the options are."""
@@ -88,11 +112,14 @@ def options(args: argparse.Namespace, *names: str) -> dict[str, object]:
 def checkpoint_path(model: str | None) -> Path:
     """The checkpoint a ``--model`` argument names: a file, a shipped model's name, or (None)
     the shipped default; a clear error when that file does not exist."""
-    from affectmotion.pretrained import resolve_model
+    from affectmotion.pretrained import model_names, resolve_model
 
     path = resolve_model(model)
     if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file (--model)")
+        raise CheckpointError(
+            f"{path}: no such checkpoint file (--model: a checkpoint file, or a shipped model: "
+            f"{model_names()})"
+        )
     return path
 
 

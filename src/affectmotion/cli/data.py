@@ -6,9 +6,10 @@ representation.
   on stderr and the exit status is 2.
 - ``data corpus NAME --data DIR`` lists a built-in corpus (or a manifest) with its labels and the
   frames per affect zone.
-- ``data roundtrip IN --out OUT [--fps F]`` fits the representation on one file, transforms and
-  inverts it, writes the result and prints how far the joints moved and how many dimensions the
-  model's input keeps.
+- ``data roundtrip IN --out OUT [--fps F] [--convention source|standard]`` fits the
+  representation on one file, transforms and inverts it, writes the result (in IN's channel
+  layout, or the standard one: translation on the root only) and prints how far the joints moved
+  and how many dimensions the model's input keeps.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm import tqdm
 
+from affectmotion.cli.common import add_manifest_options
 from affectmotion.errors import AffectMotionError, ConfigError, MocapFormatError
 
 if TYPE_CHECKING:
@@ -67,7 +69,7 @@ def _expand(paths: Sequence[str]) -> list[Path]:
 def _summarise(path: Path, args: argparse.Namespace) -> list[str]:
     """One table row for a good file; raises the reader's error for a bad one."""
     from affectmotion.mocap.files import read_motion
-    from affectmotion.mocap.positions import read_point_skeleton
+    from affectmotion.mocap.positions import read_point_skeleton, read_sidecar
 
     if path.suffix.lower() == ".skel":
         sk = read_point_skeleton(path)
@@ -76,7 +78,7 @@ def _summarise(path: Path, args: argparse.Namespace) -> list[str]:
     m = read_motion(path, args.skel, args.csv_fps)
     if path.suffix.lower() == ".csv":
         kind, joints, channels = "csv", len(m.names), 3 * len(m.names)
-        fps = f"{m.fps:g}*"
+        fps = f"{m.fps:g}" if read_sidecar(path) is not None else f"{m.fps:g}*"
     else:
         kind, joints, channels = "bvh", m.skeleton.n_joints, m.skeleton.n_channels
         fps = f"{m.fps:g}"
@@ -129,8 +131,11 @@ def cmd_check(args: argparse.Namespace) -> int:
     if rows:
         header = ["file", "kind", "frames", "fps", "joints", "channels", "duration_s", "note"]
         print(_table(header, rows))
-        if any(r[1] == "csv" for r in rows):
-            print("* position CSVs do not state a frame rate; assumed (set with --csv-fps)")
+        if any(r[3].endswith("*") for r in rows):
+            print(
+                "* a position CSV without a sidecar (.csv.json) states no frame rate; assumed "
+                "(set with --fps)"
+            )
     print(f"{len(rows)} ok, {bad} bad", file=sys.stdout)
     return 2 if bad else 0
 
@@ -150,7 +155,8 @@ def cmd_corpus(args: argparse.Namespace) -> int:
     from affectmotion.affect import ZONES
     from affectmotion.corpus import load_corpus
 
-    clips = load_corpus(args.name, data_root=args.data, fps=args.fps, progress=True)
+    rules = {"allow_outside": args.allow_outside, "allow_duplicates": args.allow_duplicates}
+    clips = load_corpus(args.name, data_root=args.data, fps=args.fps, progress=True, **rules)
     extra = sorted({k for c in clips for k in c.labels if k not in ("valence", "arousal")})
     header = ["clip", "zone", "valence", "arousal", *extra, "group", "frames", "fps"]
     rows = []
@@ -231,11 +237,18 @@ def cmd_roundtrip(args: argparse.Namespace) -> int:
     motion = read_motion(src, args.skel, args.csv_fps)
     if motion.n_frames < 2:
         raise ConfigError(f"{src}: needs at least 2 frames, has {motion.n_frames}")
-    rep, original, restored = roundtrip(motion, args.fps)
+    try:
+        rep, original, restored = roundtrip(motion, args.fps)
+    except ConfigError as exc:  # a motion the representation cannot take: say which file
+        raise ConfigError(f"{src}: {exc}") from None
     if isinstance(restored, PointMotion):
         write_position_csv(out, restored)
     else:
-        write_bvh(out, restored)
+        from affectmotion.mocap.convention import apply_layout
+
+        write_bvh(out, apply_layout(restored, args.convention))
+        # the standard layout re-places the root under the hips: compare like with like
+        original = apply_layout(original, args.convention)
     # measure what was written, as a user reading OUT back would see it
     written = read_motion(out, args.skel or _skel_for(src, args.skel), original.fps)
     err = np.linalg.norm(_positions(written) - _positions(original), axis=-1)
@@ -249,16 +262,22 @@ def cmd_roundtrip(args: argparse.Namespace) -> int:
 # -- registration ------------------------------------------------------------------------------
 
 
-def _add_reader_options(p: argparse.ArgumentParser) -> None:
+def _add_reader_options(p: argparse.ArgumentParser, fps_flag: bool = False) -> None:
+    """``--skel`` and ``--csv-fps`` (also spelled ``--fps`` where ``fps_flag``) for position
+    CSVs without a sidecar."""
     p.add_argument(
-        "--skel", metavar="FILE", help="bone graph for position CSVs (default: the .skel beside)"
+        "--skel",
+        metavar="FILE",
+        help="bone graph for position CSVs (default: the sidecar's, else the .skel beside)",
     )
     p.add_argument(
-        "--csv-fps",
+        *(["--csv-fps", "--fps"] if fps_flag else ["--csv-fps"]),
+        dest="csv_fps",
         type=_fps,
         default=None,
         metavar="F",
-        help="frame rate of position CSVs, which do not state one (default 120)",
+        help="frame rate of position CSVs without a sidecar (.csv.json), which state none "
+        "(default 120; a sidecar's rate wins)",
     )
 
 
@@ -279,7 +298,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "stderr naming the file and line; the exit status is then 2.",
     )
     check.add_argument("paths", nargs="+", metavar="PATH", help="files or folders")
-    _add_reader_options(check)
+    _add_reader_options(check, fps_flag=True)
     check.set_defaults(func=cmd_check)
 
     corpus = sub.add_parser(
@@ -299,6 +318,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     corpus.add_argument(
         "--fps", type=_fps, default=30.0, help="resample clips to this rate (default 30)"
     )
+    add_manifest_options(corpus)
     corpus.set_defaults(func=cmd_corpus)
 
     rt = sub.add_parser(
@@ -311,5 +331,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     rt.add_argument("input", metavar="IN", help="a .bvh file or position .csv")
     rt.add_argument("--out", required=True, metavar="OUT", help="output file (.bvh or .csv)")
     rt.add_argument("--fps", type=_fps, default=None, help="resample to this rate first")
+    rt.add_argument(
+        "--convention",
+        choices=["source", "standard"],
+        default="source",
+        help="BVH channels of OUT: source (IN's, default) or standard (translation on the root "
+        "only, as `generate` writes: plays the same in Blender and three.js)",
+    )
     _add_reader_options(rt)
     rt.set_defaults(func=cmd_roundtrip)

@@ -2,6 +2,7 @@
 
     affectmotion evaluate --model M [--corpus NAME] [--data DIR] --out DIR [--seed S]
         [--clips-per-zone N] [--seconds T] [--holdout-zone Z] [--baselines LIST] [--crbm CKPT]
+        [--mlp CKPT]
     affectmotion evaluate --files A/*.bvh [B/*.csv ...] [--labels labels.csv] [--corpus NAME]
         [--data DIR] --out DIR [--seed S]
 
@@ -21,6 +22,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from affectmotion.atomic import check_writable
+from affectmotion.cli import common
 from affectmotion.cli.argtypes import positive_float as _positive_float
 from affectmotion.cli.argtypes import positive_int as _positive_int
 from affectmotion.errors import ConfigError
@@ -58,14 +61,22 @@ def _generation(args: argparse.Namespace) -> GenerationSettings:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from affectmotion.evaluate.protocols import EvaluationSettings, evaluate_files, evaluate_model
+    from affectmotion.evaluate.protocols import (
+        EvaluationSettings,
+        default_baselines,
+        evaluate_files,
+        evaluate_model,
+    )
     from affectmotion.pretrained import resolve_model
 
     if args.model and args.files:
         raise ConfigError("give either --model M or --files FILE... (not both)")
+    check_writable(Path(args.out) / "report.json")  # an unwritable --out fails now, not at the end
     paths = _expand(args.files) if args.files else None
     model = None if paths else resolve_model(args.model)  # a clear error when none is installed
     gen = _generation(args)
+    if model is not None and gen.baselines is None:
+        gen = dataclasses.replace(gen, baselines=default_baselines(model))
     settings = EvaluationSettings(
         out=Path(args.out),
         corpus=args.corpus,
@@ -98,9 +109,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "generate clips per zone (and transitions) from the model's seeds and score them; "
         "with --files, score any motion files. Writes report.json and report.html to --out.",
     )
-    p.add_argument(
-        "--model", metavar="M", help="checkpoint to evaluate (default: the pretrained model)"
-    )
+    common.add_model_option(p, "checkpoint to evaluate, or a shipped model: {models}")
     p.add_argument("--files", nargs="+", metavar="FILE", help="motion files (.bvh, .csv)")
     p.add_argument("--labels", metavar="CSV", help="file,valence,arousal (or file,zone) per file")
     p.add_argument("--corpus", metavar="NAME", help="reference recordings (default: the "
@@ -130,8 +139,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="epochs for the --holdout-zone model (default: the model's config)",
     )
     p.add_argument("--baselines",
-                   help="comma-separated baselines: repeat-last, linear-ar (default both), "
-                   "crbm (trains one; slow) or '' for none")  # fmt: skip
+                   help="comma-separated baselines: repeat-last, linear-ar (default both, and mlp "
+                   "for the default model), "
+                   "crbm (trains one; slow), mlp (the default model's shipped one, else trains "
+                   "one, ~15 min) or '' for none")  # fmt: skip
     p.add_argument("--crbm", metavar="CKPT", help="a trained CRBM baseline checkpoint")
     p.add_argument(
         "--crbm-epochs",
@@ -140,6 +151,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="epochs for the 'crbm' baseline trained here (default 10; it is saved as "
         "OUT/crbm.npz; a fair CRBM needs the FCRBM's training budget: train it once, then pass "
         "--crbm)",
+    )
+    p.add_argument("--mlp", metavar="CKPT", help="a trained MLP baseline checkpoint (adds "
+                   "the mlp baseline)")  # fmt: skip
+    p.add_argument(
+        "--mlp-steps",
+        dest="mlp_steps",
+        type=_positive_int,
+        help="train the 'mlp' baseline here for this many steps (default 16000 where no shipped "
+        "one fits the model; saved as OUT/mlp.npz, reuse it with --mlp)",
     )
     p.add_argument("--recogniser", metavar="NPZ", help="reuse a saved recogniser")
     p.add_argument("--name", help="name of the scored file set in the report")
@@ -153,7 +173,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 _FLAGS = (
     "model", "files", "labels", "corpus", "data", "out", "seed", "clips_per_zone", "seconds",
     "gibbs", "transitions", "holdout_zone", "holdout_epochs", "baselines", "crbm", "crbm_epochs",
-    "recogniser",
+    "mlp", "mlp_steps", "recogniser",
     "name", "csv_fps", "skeleton",
 )  # fmt: skip
 
@@ -162,7 +182,7 @@ def _command_line(args: argparse.Namespace, model: Path | None, gen: GenerationS
     """The options this run used, as a command line (for the report): the model as resolved,
     the generation options with the values used."""
     effective = {**vars(args), **dataclasses.asdict(gen), "model": model}
-    effective["baselines"] = ",".join(gen.baselines)
+    effective["baselines"] = ",".join(gen.baselines or ())
     parts = ["affectmotion", "evaluate"]
     for key in _FLAGS:
         value = effective.get(key)

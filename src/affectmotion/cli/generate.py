@@ -3,7 +3,8 @@
     affectmotion generate --model M --valence V --arousal A --frames N --out OUT.bvh
         [--to-valence V2] [--to-arousal A2] [--hold H] [--transition K]
         [--schedule FILE.csv] [--seed S] [--gibbs 30] [--count C]
-        [--format bvh|csv|npy] [--seed-clip CLIP.bvh] [--context NAME=VALUE ...]
+        [--format bvh|csv|npy] [--bvh-layout standard|source] [--seed-clip CLIP.bvh]
+        [--context NAME=VALUE ...]
 
 Without ``--model`` the packaged pretrained model is used. ``--hold`` and ``--transition`` are
 frames, or seconds with an ``s`` suffix (``2s``). ``--count C`` writes ``OUT_000.bvh`` ...
@@ -18,11 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from affectmotion.atomic import check_writable
+from affectmotion.cli import common
 from affectmotion.cli.argtypes import non_negative_int as _non_negative_int
 from affectmotion.cli.argtypes import number as _number
 from affectmotion.cli.argtypes import positive_int as _positive_int
 from affectmotion.errors import ConfigError
 from affectmotion.generate.sampler import DEFAULT_GUARD
+from affectmotion.generate.schedule import MAX_FRAMES
 
 
 def _duration(text: str) -> tuple[float, str]:
@@ -43,11 +47,37 @@ def _duration(text: str) -> tuple[float, str]:
     return value, unit
 
 
-def _frames(d: tuple[float, str] | None, fps: float, default: int) -> int:
+#: Most clips one command writes (--count).
+MAX_COUNT = 1000
+#: Most Gibbs steps per frame (--gibbs; the paper uses 30).
+MAX_GIBBS = 1000
+
+
+def _frames(d: tuple[float, str] | None, fps: float, default: int, option: str = "") -> int:
     if d is None:
         return default
     value, unit = d
-    return round(value * fps) if unit == "s" else int(value)
+    frames = value * fps if unit == "s" else value
+    if frames >= MAX_FRAMES:
+        raise ConfigError(
+            f"{option} {value:g}{'s' if unit == 's' else ''}: at most "
+            f"{MAX_FRAMES - 1} frames ({(MAX_FRAMES - 1) / fps:.0f} s)"
+        )
+    return round(frames) if unit == "s" else int(frames)
+
+
+def check_bounds(frames: int | None, count: int, gibbs: int) -> None:
+    """ConfigError unless ``--frames`` x ``--count`` stays within :data:`MAX_FRAMES` frames in
+    all, ``--count`` within :data:`MAX_COUNT` and ``--gibbs`` within :data:`MAX_GIBBS`."""
+    if count > MAX_COUNT:
+        raise ConfigError(f"--count {count}: at most {MAX_COUNT} clips per command")
+    if gibbs > MAX_GIBBS:
+        raise ConfigError(f"--gibbs {gibbs}: at most {MAX_GIBBS} Gibbs steps per frame (30 usual)")
+    if frames is not None and frames * count > MAX_FRAMES:
+        what = f"--frames {frames}" + (f" x --count {count}" if count > 1 else "")
+        raise ConfigError(
+            f"{what}: at most {MAX_FRAMES} frames in all ({MAX_FRAMES / 30 / 3600:.1f} h at 30 fps)"
+        )
 
 
 def _extra_context(items: list[str] | None) -> dict[str, float]:
@@ -63,9 +93,7 @@ def _extra_context(items: list[str] | None) -> dict[str, float]:
 
 
 def _model_path(args: argparse.Namespace) -> Path:
-    from affectmotion.pretrained import resolve_model
-
-    return resolve_model(args.model)
+    return common.checkpoint_path(args.model)
 
 
 def build_schedule(
@@ -116,9 +144,26 @@ def build_schedule(
     if args.to_arousal is not None:
         end_values["arousal"] = args.to_arousal
     end = [float(end_values[nm]) for nm in names]
-    hold = _frames(args.hold, fps, n // 3)
-    frames = _frames(args.transition, fps, n // 3)
+    hold = _frames(args.hold, fps, n // 3, "--hold")
+    frames = _frames(args.transition, fps, n // 3, "--transition")
     return transition(start, end, hold, frames, names), n
+
+
+def extrapolation_notice(names: tuple[str, ...], points: np.ndarray) -> str | None:
+    """One line saying that valence/arousal values beyond [-1, 1] extrapolate, or None."""
+    beyond = []
+    for i, name in enumerate(names):
+        if name in ("valence", "arousal"):
+            values = points[:, i]
+            far = values[np.abs(values) > 1.0]
+            if far.size:
+                beyond.append(f"{name} {far[np.argmax(np.abs(far))]:g}")
+    if not beyond:
+        return None
+    return (
+        f"affectmotion: note: {' and '.join(beyond)} lies beyond the recorded range [-1, 1]: "
+        "the model extrapolates (an exaggerated state), which may look less natural"
+    )
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
@@ -126,21 +171,29 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from affectmotion.generate.sampler import Sampler, generate
     from affectmotion.model.checkpoint import load_checkpoint
 
+    check_bounds(args.frames, args.count, args.gibbs)  # before anything is read or allocated
     path = _model_path(args)
     ckpt = load_checkpoint(path)
     rep = ckpt.representation
     fps = float(rep.fps_) if rep is not None else 30.0
     fmt = format_of(args.out, args.format)
     if rep is not None and rep.kind_ == "positions" and fmt == "bvh":
-        if args.format == "bvh":
+        if args.format == "bvh" or Path(args.out).suffix.lower() == ".bvh":
             raise ConfigError(
-                f"{path} generates joint positions, not rotations: use --format csv or npy"
+                f"--out {args.out}: {path.name} generates joint positions, not rotations, and "
+                "cannot write BVH; it writes csv (positions, with a .skel and a frame-rate "
+                "sidecar) or npy (the model rows): use --out NAME.csv, or --format csv or npy"
             )
-        fmt = "csv"
+        fmt = "csv"  # OUT without a suffix: the positions' own format
     if rep is None and fmt != "npy":
         raise ConfigError(f"{path} has no representation: only --format npy is possible")
     names = tuple(ckpt.context.names)
     schedule, n_frames = build_schedule(args, names, fps, tuple(ckpt.context.implied))
+    check_bounds(n_frames, args.count, args.gibbs)  # a schedule's length, too
+    check_writable(args.out)  # an unwritable --out fails now, not after generating
+    notice = extrapolation_notice(schedule.names, schedule.points)
+    if notice:
+        print(notice, file=sys.stderr)
     seed_motion = None
     if args.seed_clip:
         from affectmotion.mocap.files import read_motion
@@ -167,7 +220,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
             f"{path}: the model diverged (NaN or infinity) in clip(s) {bad}; this model is not "
             "stable for this state: try another state, fewer frames, or a better trained model"
         )
-    paths = export_generation(ckpt, gen, args.out, fmt)
+    paths = export_generation(ckpt, gen, args.out, fmt, layout=args.bvh_layout)
     if not args.quiet:
         zones = sorted({z for z in gen.zones if z})
         seeded = f"seeded from zone {', '.join(zones)}" if zones else "seeded from the clip"
@@ -190,11 +243,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "state to another, or a keyframed schedule. Writes BVH (the training skeleton), "
         "position CSV or the raw model rows (NPY).",
     )
-    p.add_argument(
-        "--model",
-        metavar="M",
-        help="checkpoint, or a shipped model's name: bandai-walk (default), moda-positions",
-    )
+    common.add_model_option(p)
     p.add_argument("--valence", type=_number, help="valence of the (first) state")
     p.add_argument("--arousal", type=_number, help="arousal of the (first) state")
     p.add_argument("--to-valence", dest="to_valence", type=_number, help="valence to ramp to")
@@ -229,6 +278,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="OUT", help="output file (OUT.bvh)")
     p.add_argument("--count", type=_positive_int, default=1, help="clips: OUT_000, OUT_001...")
     p.add_argument("--format", choices=["bvh", "csv", "npy"], help="default: from OUT's suffix")
+    p.add_argument(
+        "--bvh-layout",
+        dest="bvh_layout",
+        choices=["standard", "source"],
+        default="standard",
+        help="BVH channels: standard (translation on the root only, plays the same in Blender, "
+        "three.js and game engines; default) or source (the training files' channels, e.g. "
+        "Bandai's six on every joint, for a round trip into that pipeline)",
+    )
     p.add_argument("--seed", type=_non_negative_int, help="random seed (printed when omitted)")
     p.add_argument("--gibbs", type=_non_negative_int, default=30, help="Gibbs steps per frame (30)")
     p.add_argument(

@@ -37,7 +37,14 @@ def register(subparsers: Subparsers) -> None:
         "--fps",
         type=float,
         help="video frame rate (default: the clip's, 30 for 120 fps captures); clips are "
-        "resampled so they play in real time",
+        "resampled so they play in real time. It is also the frame rate of position CSVs "
+        "without a sidecar (.csv.json), which state none (else 120)",
+    )
+    p.add_argument(
+        "--skel",
+        metavar="FILE",
+        help="bone graph (.skel) of position CSVs (default: the sidecar's, else the .skel "
+        "beside the CSV)",
     )
     p.add_argument("--start", type=int, default=0, help="first frame to render")
     p.add_argument("--frames", type=int, help="number of frames to render (default: all)")
@@ -75,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     done = render_files(
         args.inputs,
         args.out,
+        skeleton=args.skel,
+        csv_fps=args.fps,
         titles=titles,
         view=args.view,
         ground=not args.no_ground,

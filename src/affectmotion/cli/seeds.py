@@ -38,6 +38,8 @@ def cmd_vet_seeds(args: argparse.Namespace) -> int:
         seconds=args.seconds,
         seed_balance=args.seed_balance,
         where=str(path),
+        progress=not args.quiet,
+        **common.options(args, "allow_outside", "allow_duplicates"),
     )
     for line in vetting.lines():
         print(line)
@@ -58,9 +60,11 @@ def register(subparsers: common.Subparsers) -> None:
     p = common.add_command(
         subparsers, "vet-seeds", cmd_vet_seeds, help=help_, description=DESCRIPTION
     )
-    p.add_argument("--model", required=True, help="checkpoint file or pretrained model name")
+    common.add_model_option(p, required=True)
     common.add_data_option(p, "data root of its training corpus")
+    common.add_manifest_options(p)
     common.add_out_option(p, "where to write the vetted checkpoint")
+    common.add_quiet_option(p)
     p.add_argument(
         "--seconds",
         type=non_negative_float,

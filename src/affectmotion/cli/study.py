@@ -40,11 +40,26 @@ def cmd_prepare(args: argparse.Namespace) -> int:
     import numpy as np
 
     from affectmotion.apps.study.labels import read_label_csv
-    from affectmotion.apps.study.prepare import prepare_study, study_clip_paths
+    from affectmotion.apps.study.prepare import (
+        collect_clip_paths,
+        prepare_study,
+        study_clip_paths,
+        with_kinds,
+    )
 
     labels = read_label_csv(args.labels) if args.labels else None
+    exclude = [args.labels] if args.labels else []
+    paths: list[Path] = []
+    for kind in SOURCE_KINDS:
+        groups = getattr(args, kind) or []
+        if groups:
+            given = collect_clip_paths([s for g in groups for s in g], exclude=exclude)
+            labels = with_kinds(labels, given, kind, f"--{kind}")
+            paths += given
     specs = [s for group in (args.clips or []) for s in group]
-    paths = study_clip_paths(specs, labels, args.labels)
+    if specs or not paths:
+        paths += study_clip_paths(specs, labels, args.labels)
+    paths = list(dict.fromkeys(p.resolve() for p in paths))
     rng = np.random.default_rng(args.seed)
     manifest = prepare_study(
         paths,
@@ -69,7 +84,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     token = args.admin_token or os.environ.get(ADMIN_ENV) or None
     run_server(
-        args.study_dir, _db(args), admin_token=token, **options(args, "host", "port", "seed")
+        args.study_dir,
+        _db(args),
+        admin_token=token,
+        **options(args, "host", "port", "seed", "sessions_per_minute"),
     )
     return 0
 
@@ -146,8 +164,17 @@ def _register_prepare(sub: Subparsers) -> None:
         nargs="+",
         action="append",
         metavar="DIR_OR_LIST",
-        help="clip files (.bvh/.csv), folders of them, or .txt lists of paths",
+        help="clip files (.bvh/.csv), folders of them, or .txt lists of paths, whose source "
+        "kind comes from --labels or --kind (a clip inside the data root is recorded)",
     )
+    for kind, what in (("recorded", "recordings"), ("generated", "clips a model generated")):
+        p.add_argument(
+            f"--{kind}",
+            nargs="+",
+            action="append",
+            metavar="DIR_OR_LIST",
+            help=f"{what}: files, folders or .txt lists, as --clips",
+        )
     add_out_option(p, "study folder to write", metavar="STUDY_DIR")
     p.add_argument(
         "--labels",
@@ -158,8 +185,9 @@ def _register_prepare(sub: Subparsers) -> None:
     p.add_argument(
         "--kind",
         choices=SOURCE_KINDS,
-        default="recorded",
-        help="source kind of clips the label CSV does not classify",
+        default=None,
+        help="source kind of the --clips the label CSV does not classify (no default: a clip "
+        "whose kind nothing gives is refused, unless it lies inside the data root)",
     )
     p.add_argument("--format", choices=("mp4", "gif"), default="mp4", help="video format")
     p.add_argument("--fps", type=float, default=None, help="video frame rate (renderer default)")
@@ -184,6 +212,14 @@ def _register_serve(sub: Subparsers) -> None:
         f"from ${ADMIN_ENV})",
     )
     add_seed_option(p, None, "seed for the per-participant clip orders")
+    p.add_argument(
+        "--sessions-per-minute",
+        type=int,
+        default=60,
+        metavar="N",
+        help="new participant sessions one address may open per minute (default 60; 0: no "
+        "limit; behind a reverse proxy all share its address)",
+    )
 
 
 def register(subparsers: Subparsers) -> None:

@@ -75,6 +75,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     log = Path(args.log) if args.log else out.with_name(out.stem + ".log.jsonl")
     run = {"data_root": args.data, "log": log, "backend": args.backend, "device": args.device}
     run |= {"progress": progress, "say": _say if progress else None}
+    run |= common.options(args, "allow_outside", "allow_duplicates")
     if args.resume:
         ckpt = resume(out, overrides=_explicit(args), corpus=args.corpus, **run)
     else:
@@ -117,6 +118,7 @@ def register(subparsers: common.Subparsers) -> None:
     p = common.add_command(subparsers, "train", cmd_train, help=help_, description=DESCRIPTION)
     p.add_argument("--corpus", metavar="NAME", help="bandai-walk, bandai-all, moda-bvh, ...")
     common.add_data_option(p)
+    common.add_manifest_options(p)
     common.add_out_option(p, "checkpoint file to write", metavar="MODEL")
     p.add_argument(
         "--config", metavar="FILE", default=None, help="paper (default), small, or a .toml"

@@ -133,16 +133,26 @@ def load_corpus(
     fps: float | None = 30.0,
     labelled_only: bool = False,
     progress: bool = False,
+    *,
+    allow_outside: bool = False,
+    allow_duplicates: bool = False,
 ) -> list[Clip]:
     """Load a built-in corpus by name, or a user corpus from a CSV manifest path.
 
     Clips are resampled to ``fps`` (None: each at its recorded rate). ``labelled_only`` drops
-    clips without valence and arousal.
+    clips without valence and arousal. ``allow_outside`` and ``allow_duplicates`` are a
+    manifest's (:func:`~affectmotion.corpus.manifest.load_manifest`).
     """
     if name in CORPORA:
         clips = CORPORA[name](find_data_root(data_root), fps, progress)
     elif name.endswith(".csv") or Path(name).is_file():
-        clips = load_manifest(name, fps=fps, progress=progress)
+        clips = load_manifest(
+            name,
+            fps=fps,
+            progress=progress,
+            allow_outside=allow_outside,
+            allow_duplicates=allow_duplicates,
+        )
     else:
         raise DataNotFoundError(
             f"unknown corpus {name!r}: use one of {', '.join(CORPORA)} or a manifest .csv path"

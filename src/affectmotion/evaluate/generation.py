@@ -4,7 +4,8 @@ transitions between zones, as corpus clips whose labels are the commanded affect
 Every generator draws its random numbers from generators spawned from the one it is given, so
 an evaluation repeats exactly with the same ``--seed``. Baselines: ``repeat-last`` (the seed's
 last frame forever), ``linear-ar`` (least squares on the checkpoint's training clips, with the
-context as extra inputs) and, from their own checkpoint, the CRBM without gating.
+context as extra inputs) and, from their own checkpoint, the CRBM without gating and the MLP
+(both through the project's sampler, the MLP with the same seed windows as the model).
 """
 
 from __future__ import annotations
@@ -123,6 +124,16 @@ def repeat_last_baseline(checkpoint: Checkpoint) -> RowPredictor:
     return RowPredictor(
         RepeatLast(int(checkpoint.model.order), int(checkpoint.model.n_visible)), "repeat-last"
     )
+
+
+def same_draws(rng: np.random.Generator) -> np.random.Generator:
+    """A new generator that spawns the same children ``rng`` spawned first (a fresh copy of its
+    seed sequence): another model's set seeded with the same windows and stream draws."""
+    seq = rng.bit_generator.seed_seq
+    if not isinstance(seq, np.random.SeedSequence):
+        raise ValueError("the generator has no seed sequence to copy")
+    copy = np.random.SeedSequence(seq.entropy, spawn_key=seq.spawn_key, pool_size=seq.pool_size)
+    return np.random.Generator(type(rng.bit_generator)(copy))
 
 
 def _motions(

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,16 +31,20 @@ from affectmotion.evaluate.report import write_report
 from affectmotion.evaluate.scoring import Reference, build_reference, score_clips, score_recorded
 from affectmotion.evaluate.table import ClipFeatures, featurise
 from affectmotion.mocap.files import read_motion
-from affectmotion.model.checkpoint import load_checkpoint, save_checkpoint
+from affectmotion.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from affectmotion.model.crbm import CRBM
-from affectmotion.pretrained import resolve_model
-from affectmotion.training import train_crbm_baseline, train_without_zone
+from affectmotion.model.mlp import MLP
+from affectmotion.pretrained import default_model_path, resolve_model
+from affectmotion.training import train_crbm_baseline, train_mlp_baseline, train_without_zone
 
 DEFAULT_CORPUS = "bandai-walk"
 BASELINES = ("repeat-last", "linear-ar")
-ALL_BASELINES = (*BASELINES, "crbm")
+ALL_BASELINES = (*BASELINES, "crbm", "mlp")
 #: seconds of a transition stream: the first zone held, the ramp, the second zone held
 TRANSITION_HOLD_S, TRANSITION_RAMP_S, TRANSITION_AFTER_S = 4.0, 1.0, 5.0
+#: the shipped MLP baseline of the default model (next to it in the package), and the steps an
+#: MLP baseline trained here takes
+SHIPPED_MLP, MLP_STEPS = "mlp-bandai-walk.npz", 16000
 
 Log = Callable[[str], None]
 
@@ -72,9 +76,13 @@ class EvaluationSettings:
 class GenerationSettings:
     """What :func:`evaluate_model` generates: ``clips_per_zone`` clips of ``seconds`` in every
     zone with ``gibbs`` steps per frame, ``transitions`` streams per transition schedule (0:
-    none), the ``baselines`` (of :data:`ALL_BASELINES`; ``crbm`` trains one for ``crbm_epochs``
-    unless a ``crbm`` checkpoint is given), and optionally a model retrained without
-    ``holdout_zone`` (``holdout_epochs``, default: the model's config)."""
+    none), the ``baselines`` (of :data:`ALL_BASELINES`; None: :data:`BASELINES`, and ``mlp``
+    too where the shipped MLP was trained from the model evaluated; ``crbm`` trains one for
+    ``crbm_epochs`` unless a ``crbm`` checkpoint is given; ``mlp`` the ``mlp`` checkpoint if
+    given, else for the default model its shipped MLP, else one trained for ``mlp_steps`` (default
+    :data:`MLP_STEPS`; given, it always trains one); an ``mlp`` checkpoint alone adds it too),
+    and optionally a model retrained without ``holdout_zone`` (``holdout_epochs``, default: the
+    model's config)."""
 
     clips_per_zone: int = 8
     seconds: float = 8.0
@@ -82,9 +90,11 @@ class GenerationSettings:
     transitions: int = 4
     holdout_zone: str | None = None
     holdout_epochs: int | None = None
-    baselines: tuple[str, ...] = BASELINES
+    baselines: tuple[str, ...] | None = None
     crbm: str | Path | None = None
     crbm_epochs: int = 10
+    mlp: str | Path | None = None
+    mlp_steps: int | None = None
 
 
 @dataclass
@@ -212,6 +222,55 @@ def _check_baselines(gen: GenerationSettings) -> None:
             )
     if "crbm" in gen.baselines and gen.crbm:
         raise ConfigError("give --crbm CKPT or the 'crbm' baseline (which trains one), not both")
+    if gen.mlp and gen.mlp_steps is not None:
+        raise ConfigError("give --mlp CKPT or --mlp-steps (which trains one), not both")
+
+
+def _load_mlp(path: str | Path) -> Checkpoint:
+    """An MLP baseline checkpoint (``--mlp``), ConfigError for any other model kind."""
+    mlp = load_checkpoint(path)
+    if not isinstance(mlp.model, MLP):
+        raise ConfigError(f"--mlp {path}: not an MLP checkpoint (kind {mlp.model.kind})")
+    return mlp
+
+
+def default_baselines(model: Path) -> tuple[str, ...]:
+    """The baselines evaluated when none are named: :data:`BASELINES`, and ``mlp`` where the
+    shipped MLP was trained from ``model`` (the default model)."""
+    fits = _shipped_mlp(model, GenerationSettings(baselines=("mlp",))) is not None
+    return (*BASELINES, *(("mlp",) if fits else ()))
+
+
+def _shipped_mlp(model: Path, gen: GenerationSettings) -> Path | None:
+    """The shipped MLP when the baselines name ``mlp`` without ``mlp_steps`` and ``model`` is
+    the default model (None otherwise, or when it is not installed)."""
+    if "mlp" not in gen.baselines or gen.mlp_steps is not None:
+        return None
+    default = default_model_path()
+    shipped = default.parent / SHIPPED_MLP
+    if Path(model).resolve() != default.resolve() or not shipped.is_file():
+        return None
+    return shipped
+
+
+def _mlp_baseline(
+    gen: GenerationSettings,
+    settings: EvaluationSettings,
+    ckpt: Checkpoint,
+    ref_clips: Sequence[Clip],
+    log: Log | None,
+) -> Checkpoint | None:
+    """The MLP baseline's checkpoint trained (and saved as OUT/mlp.npz) when the baselines name
+    ``mlp``; None otherwise."""
+    if "mlp" not in gen.baselines:
+        return None
+    steps = MLP_STEPS if gen.mlp_steps is None else int(gen.mlp_steps)
+    _say(log, f"training the MLP baseline ({steps} steps)")
+    rng = np.random.default_rng([settings.seed, 3])
+    mlp = train_mlp_baseline(ckpt, ref_clips, rng, steps, progress=settings.progress)
+    saved = save_checkpoint(Path(settings.out) / "mlp.npz", mlp)
+    _say(log, f"saved the MLP baseline to {saved} (reuse it with --mlp)")
+    return mlp
 
 
 def evaluate_model(
@@ -226,14 +285,20 @@ def evaluate_model(
     ``log`` receives a line for each long step (training, generating a set).
     """
     gen = GenerationSettings() if gen is None else gen
+    path = resolve_model(model)
+    if gen.baselines is None:
+        gen = replace(gen, baselines=default_baselines(path))
     _check_baselines(gen)
     t0 = time.perf_counter()
     rng = np.random.default_rng(settings.seed)
     progress = settings.progress
-    path = resolve_model(model)
     ckpt = load_checkpoint(path)
     if ckpt.representation is None:
         raise ConfigError(f"{path}: this checkpoint has no representation to make motion")
+    mlp_path = gen.mlp or _shipped_mlp(path, gen)
+    loaded_mlp = _load_mlp(mlp_path) if mlp_path else None  # a wrong file fails before the work
+    if loaded_mlp is not None and not gen.mlp:
+        _say(log, f"MLP baseline: the shipped {mlp_path} (--mlp-steps N trains one instead)")
     corpus = settings.corpus or ckpt.meta.corpus or DEFAULT_CORPUS
     fps = float(getattr(ckpt.representation, "fps_", 30.0))
     ref_clips, ref = _reference(settings, corpus, fps, rng)
@@ -268,11 +333,14 @@ def evaluate_model(
         )
         saved = save_checkpoint(Path(settings.out) / "crbm.npz", crbm)
         _say(log, f"saved the CRBM baseline to {saved} (reuse it with --crbm)")
+    mlp = loaded_mlp or _mlp_baseline(gen, settings, ckpt, ref_clips, log)
     sets, tables = [score_recorded(ref, rng)], {}
     gen_rngs = rng.spawn(len(predictors) + 2)
     runs = list(zip(predictors, [ckpt] * len(predictors), gen_rngs, strict=False))
     if crbm is not None:
         runs.append((G.GibbsPredictor("crbm", gen.gibbs), crbm, gen_rngs[-2]))
+    if mlp is not None:  # seeded with the same windows as the model's own set
+        runs.append((G.GibbsPredictor("mlp", gen.gibbs), mlp, G.same_draws(gen_rngs[0])))
     for pred, source, prng in runs:
         _say(
             log, f"{pred.name}: {gen.clips_per_zone} clips x {len(zones)} zones, {gen.seconds:g} s"
@@ -309,6 +377,7 @@ def evaluate_model(
         "seconds_per_clip": gen.seconds,
         "gibbs": gen.gibbs,
         "holdout_zone": gen.holdout_zone,
+        **({"mlp": str(mlp_path)} if mlp_path else {}),
         "seconds": round(time.perf_counter() - t0, 1),
         "command": settings.command,
     }

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from affectmotion.affect import ZONES
-from affectmotion.atomic import atomic_write_text
+from affectmotion.atomic import atomic_write_text, ensure_dir
 from affectmotion.evaluate.features import FEATURES
 
 LEVEL_LABELS = ("low", "neutral", "high")
@@ -451,7 +451,7 @@ def write_report(
 ) -> tuple[Path, Path]:
     """Write ``report.json`` and ``report.html`` into ``out_dir`` (atomically)."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    ensure_dir(out)
     safe = json_safe(report)
     json_path = out / "report.json"
     atomic_write_text(json_path, json.dumps(safe, indent=2, allow_nan=False) + "\n")

@@ -20,6 +20,7 @@ from affectmotion.affect import zone_of
 from affectmotion.errors import ConfigError
 from affectmotion.evaluate.body import DEFAULT_FPS, Body, body_coordinates, to_body
 from affectmotion.evaluate.features import FEATURE_NAMES, HOP_S, WINDOW_S, window_features
+from affectmotion.evaluate.roles import RoleNotFoundError
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
 
@@ -130,6 +131,8 @@ def featurise(
         try:
             body = to_body(c.motion, fps, units, name=c.name)
             broken = not np.all(np.isfinite(body.positions)) or np.abs(body.positions).max() > 1e6
+        except RoleNotFoundError as exc:  # say which clip (a file's group is its path)
+            raise RoleNotFoundError(f"{c.group or c.name}: {exc}") from None
         except ConfigError:  # no finite frame at all: the size (and unit) is undefined
             broken = True
         if broken:

@@ -1,6 +1,17 @@
 """Writing generated motion: BVH (the training skeleton, at the model's fps), position CSV (the
 MoDa layout) and NPY (the raw model rows).
 
+A position CSV travels with its ``.skel`` (written once beside it, ``OUT.skel``) and a JSON
+sidecar (``OUT.csv.json``: the frame rate, frames, that skeleton), so ``render``, ``data check``
+and :func:`~affectmotion.mocap.files.read_motion` play it at its rate; a point model's points
+are first put on the skeleton's bone lengths (:func:`reference_bone_lengths`, from the seed
+windows, i.e. the recordings), so no bone stretches within a clip.
+
+BVH is written in the standard layout by default (``layout="standard"``, see
+:mod:`affectmotion.mocap.convention`: translation channels on the root only, so Blender,
+three.js and game engines all play it at its size); ``layout="source"`` keeps the training
+files' channels (Bandai: six on every joint) for a round trip into that pipeline.
+
 The root trajectory is integrated from each stream's last seed frame, which sits at the stream's
 start (the origin facing +Z, or where a seed clip ends), so the first generated frame already
 carries its own displacement and Euler angles continue across the seam. Euler angles are
@@ -18,7 +29,14 @@ from affectmotion.atomic import atomic_write
 from affectmotion.errors import ConfigError
 from affectmotion.generate.sampler import Generation
 from affectmotion.mocap.bvh import write_bvh
-from affectmotion.mocap.positions import PointMotion, write_position_csv
+from affectmotion.mocap.convention import LAYOUTS, apply_layout
+from affectmotion.mocap.positions import (
+    PointMotion,
+    bone_lengths,
+    with_bone_lengths,
+    write_point_skeleton,
+    write_position_csv,
+)
 from affectmotion.mocap.skeleton import Motion
 from affectmotion.model.checkpoint import Checkpoint
 from affectmotion.representation.root import RootStart
@@ -110,18 +128,60 @@ def write_rows(path: str | Path, rows: np.ndarray) -> Path:
     return Path(path)
 
 
-def write_motion(path: str | Path, motion: Motion | PointMotion, fmt: str) -> Path:
-    """Write one motion as ``bvh`` (BVH models only) or ``csv`` (world positions, MoDa layout)."""
+def write_motion(
+    path: str | Path, motion: Motion | PointMotion, fmt: str, layout: str = "standard"
+) -> Path:
+    """Write one motion as ``bvh`` (BVH models only; channel ``layout`` ``'standard'`` or
+    ``'source'``) or ``csv`` (world positions, MoDa layout)."""
+    if layout not in LAYOUTS:
+        raise ConfigError(f"unknown BVH layout {layout!r}: use one of {', '.join(LAYOUTS)}")
     if fmt == "bvh":
         if not isinstance(motion, Motion):
             raise ConfigError(
                 f"{path}: this model generates joint positions, not rotations: "
                 "use --format csv (or npy)"
             )
-        return write_bvh(path, motion)
+        return write_bvh(path, apply_layout(motion, layout))
     if fmt == "csv":
         return write_position_csv(path, point_motion(motion))
     raise ValueError(f"{path}: write_motion writes bvh or csv, not {fmt!r}")
+
+
+def reference_bone_lengths(checkpoint: Checkpoint) -> np.ndarray | None:
+    """``(P,)`` bone lengths of a point model's skeleton: the median over every frame of its
+    seed windows, which are recorded frames (each bone's length to ~1e-4 file units of the
+    recordings'). None for a rotation model (its BVH skeleton fixes the lengths) or a
+    checkpoint without seeds."""
+    rep = checkpoint.representation
+    windows = [s.windows.reshape(-1, s.windows.shape[-1]) for s in checkpoint.seeds.values()]
+    windows = [w for w in windows if len(w)]
+    if rep is None or rep.kind_ != "positions" or not windows:
+        return None
+    recorded = rep.inverse_transform(np.concatenate(windows, axis=0))
+    assert isinstance(recorded, PointMotion)
+    return np.median(bone_lengths(recorded.positions, recorded.parents), axis=0)
+
+
+def write_point_files(
+    paths: list[Path],
+    motions: list[Motion | PointMotion],
+    skeleton: Path,
+    lengths: np.ndarray | None = None,
+) -> list[Path]:
+    """Position CSVs that play anywhere: the ``.skel`` bone graph once at ``skeleton``, then
+    each motion's CSV with its sidecar (frame rate, frames, that skeleton). A point model's
+    motions first get the skeleton's bone ``lengths`` (:func:`~affectmotion.mocap.positions.
+    with_bone_lengths`; None: each clip's own median lengths), so bones do not stretch within a
+    clip; a BVH model's points come from forward kinematics and keep their lengths already."""
+    points = [point_motion(m) for m in motions]
+    write_point_skeleton(skeleton, points[0].names, points[0].parents)
+    out = []
+    for path, m, pm in zip(paths, motions, points, strict=True):
+        if isinstance(m, PointMotion) and m.n_frames:
+            own = np.median(bone_lengths(pm.positions, pm.parents), axis=0)
+            pm = with_bone_lengths(pm, own if lengths is None else lengths)
+        out.append(write_position_csv(path, pm, skeleton=skeleton))
+    return out
 
 
 def export_generation(
@@ -130,10 +190,15 @@ def export_generation(
     out: str | Path,
     fmt: str = "bvh",
     name: str | None = None,
+    layout: str = "standard",
 ) -> list[Path]:
-    """Write every stream of a generation to :func:`output_paths` ``(out, n, fmt)``."""
+    """Write every stream of a generation to :func:`output_paths` ``(out, n, fmt)`` (BVH in the
+    channel ``layout``, see :func:`write_motion`)."""
     paths = output_paths(out, gen.n_streams, fmt)
     if fmt == "npy":
         return [write_rows(p, gen.rows[i]) for i, p in enumerate(paths)]
     motions = generation_motions(checkpoint, gen, name or Path(out).stem)
-    return [write_motion(p, m, fmt) for p, m in zip(paths, motions, strict=True)]
+    if fmt == "csv":
+        skel = output_paths(out, 1, "csv")[0].with_suffix(".skel")
+        return write_point_files(paths, motions, skel, reference_bone_lengths(checkpoint))
+    return [write_motion(p, m, fmt, layout) for p, m in zip(paths, motions, strict=True)]

@@ -21,7 +21,9 @@ the model's plain ``predict_next``.
 
 from __future__ import annotations
 
+import contextlib
 import enum
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -45,6 +47,10 @@ DEFAULT_INIT_NOISE = 0.05
 # unrecorded zone, a far extrapolation) from running away; ``None`` is the paper's procedure.
 DEFAULT_GUARD = 0.25
 _F32 = np.float32
+#: Bytes one generated frame of one stream takes, per model dimension, from the sampler to a
+#: written file (rows, contexts, the decoded motion and its text), with room to spare: measured
+#: about 16 x 4 bytes for the BVH export of the shipped model.
+BYTES_PER_FRAME_DIM = 128
 
 
 class Unset(enum.Enum):
@@ -280,6 +286,42 @@ def sampler_for(
     )
 
 
+def available_memory() -> int | None:
+    """Bytes of memory this process may still use: the system's available memory, or the
+    cgroup's limit less its use where that is lower; None where neither is known."""
+    found: list[int] = []
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    found.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    with contextlib.suppress(OSError, ValueError):
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as f:
+            limit = f.read().strip()
+        with open("/sys/fs/cgroup/memory.current", encoding="ascii") as f:
+            used = int(f.read().strip())
+        if limit != "max":
+            found.append(max(int(limit) - used, 0))
+    return min(found) if found else None
+
+
+def check_memory(count: int, n_frames: int, n_visible: int) -> None:
+    """ConfigError, before anything is allocated, when ``count`` clips of ``n_frames`` frames of
+    ``n_visible`` dimensions would need more memory than is available (estimated at
+    :data:`BYTES_PER_FRAME_DIM` bytes per frame and dimension, the export included)."""
+    need = int(count) * int(n_frames) * int(n_visible) * BYTES_PER_FRAME_DIM
+    have = available_memory()
+    if have is not None and need > have:
+        gib = 1024**3
+        raise ConfigError(
+            f"{count} clip(s) of {n_frames} frames need about {need / gib:.1f} GiB of memory, "
+            f"more than the {have / gib:.1f} GiB available: ask for fewer frames or clips"
+        )
+
+
 def generate(
     checkpoint: Checkpoint,
     schedule: Schedule | np.ndarray,
@@ -306,6 +348,14 @@ def generate(
     if n_frames is not None and int(n_frames) < 1:
         raise ConfigError(f"frames must be >= 1, got {n_frames}")
     count = int(count)
+    if n_frames is not None:
+        frames = int(n_frames)
+    elif isinstance(schedule, Schedule):
+        frames = schedule.length
+    else:
+        shape = np.shape(schedule)
+        frames = int(shape[-2]) if len(shape) >= 2 else 1  # context_array refuses other shapes
+    check_memory(count, frames, sampler.n_visible)
     values = context_array(checkpoint, schedule, n_frames, count)
     rngs = stream_rngs(rng, count)
 

@@ -27,10 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from affectmotion.atomic import atomic_write_text
+from affectmotion.corpus.labels import finite_number
 from affectmotion.errors import ConfigError
 from affectmotion.model.checkpoint import Checkpoint
 
 DEFAULT_NAMES = ("valence", "arousal")
+#: Most frames a schedule may span (keyframes at frames 0 .. MAX_FRAMES - 1): 9 h 15 min at
+#: 30 fps. A keyframe beyond would only make the generator allocate for a clip nobody can use.
+MAX_FRAMES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,11 @@ class Schedule:
         if frames[0] < 0 or np.any(np.diff(frames) <= 0):
             raise ConfigError(
                 f"schedule keyframes must be increasing frame numbers >= 0, got {frames.tolist()}"
+            )
+        if frames[-1] >= MAX_FRAMES:
+            raise ConfigError(
+                f"schedule keyframe at frame {int(frames[-1])}: keyframes must be below frame "
+                f"{MAX_FRAMES} ({MAX_FRAMES} frames at most)"
             )
         if not np.all(np.isfinite(points)):
             raise ConfigError("schedule values must be finite numbers")
@@ -218,19 +227,19 @@ def read_schedule(path: str | Path) -> Schedule:
             raise ConfigError(f"{path}:{line_no}: frame {cells[0]!r} is not a number") from None
         if not math.isfinite(f) or f != int(f) or f < 0:
             raise ConfigError(f"{path}:{line_no}: frame {cells[0]!r} must be a whole number >= 0")
+        if f >= MAX_FRAMES:
+            raise ConfigError(
+                f"{path}:{line_no}: frame {cells[0]} is too far: keyframes must be below frame "
+                f"{MAX_FRAMES} ({MAX_FRAMES} frames at most)"
+            )
         if frames and int(f) <= frames[-1]:
             raise ConfigError(
                 f"{path}:{line_no}: frame {int(f)} does not come after frame {frames[-1]}"
             )
-        row = []
-        for name, c in zip(header[1:], cells[1:], strict=True):
-            try:
-                x = float(c)
-            except ValueError:
-                raise ConfigError(f"{path}:{line_no}: {name} {c!r} is not a number") from None
-            if not math.isfinite(x):
-                raise ConfigError(f"{path}:{line_no}: {name} {c!r} is not a finite number")
-            row.append(x)
+        row = [
+            finite_number(c, f"{path}:{line_no}: {name}")
+            for name, c in zip(header[1:], cells[1:], strict=True)
+        ]
         frames.append(int(f))
         points.append(row)
     if header is None:

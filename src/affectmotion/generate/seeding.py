@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from affectmotion.errors import CheckpointError, ConfigError
+from affectmotion.mocap.convention import on_skeleton
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.resample import resample
 from affectmotion.mocap.skeleton import Motion
@@ -47,13 +48,27 @@ def pick_seed(
     return s.windows[k, -N:], zone, source
 
 
+def _on_training_skeleton(
+    checkpoint: Checkpoint, motion: Motion | PointMotion
+) -> Motion | PointMotion:
+    """A BVH motion in another channel layout of the training skeleton's joint tree (a clip
+    written in the standard layout) re-expressed on the training skeleton; others unchanged."""
+    sk = getattr(checkpoint.representation, "skeleton_", None)
+    if not isinstance(motion, Motion) or sk is None:
+        return motion
+    same_tree = motion.skeleton.names == sk.names and np.array_equal(
+        motion.skeleton.parents, sk.parents
+    )
+    return on_skeleton(motion, sk) if same_tree else motion
+
+
 def seed_rows_from_motion(checkpoint: Checkpoint, motion: Motion | PointMotion) -> np.ndarray:
     """The last N frames of a motion (resampled to the model's fps) as seed rows ``(N, D)``."""
     rep = checkpoint.representation
     if rep is None:
         raise ConfigError("this checkpoint has no representation: it cannot read a seed clip")
     N = int(checkpoint.model.order)
-    m = resample(motion, rep.fps_)
+    m = resample(_on_training_skeleton(checkpoint, motion), rep.fps_)
     if m.n_frames < N:
         raise ConfigError(
             f"seed clip {motion.name or ''!r} has {m.n_frames} frames at {rep.fps_:g} fps; "
@@ -67,5 +82,5 @@ def root_start_of_end(checkpoint: Checkpoint, motion: Motion | PointMotion) -> R
     rep = checkpoint.representation
     if rep is None:
         raise ConfigError("this checkpoint has no representation: it cannot read a seed clip")
-    m = resample(motion, rep.fps_)
+    m = resample(_on_training_skeleton(checkpoint, motion), rep.fps_)
     return rep.root_start(m.slice(m.n_frames - 1, m.n_frames))

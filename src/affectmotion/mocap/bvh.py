@@ -3,7 +3,10 @@
 The hierarchy is parsed line by line (it is small); the motion section is parsed in one call
 into a ``(frames, channels)`` array. Every malformation raises :class:`MocapFormatError` naming
 the file and line. The declared frame count is only compared with the rows found, never used
-to allocate, so a header that claims 10^12 frames costs nothing.
+to allocate, so a header that claims 10^12 frames costs nothing. Values beyond the physical
+bounds of :mod:`affectmotion.mocap.skeleton` (frame time, angles, positions, offsets) and files
+without frames are refused too. Reading and writing are iterative (no recursion), so a chain of
+thousands of joints is handled like any other hierarchy.
 """
 
 from __future__ import annotations
@@ -16,10 +19,14 @@ import numpy as np
 from affectmotion.atomic import atomic_write_text
 from affectmotion.errors import MocapFormatError
 from affectmotion.mocap.skeleton import (
+    MAX_FRAME_TIME,
+    MAX_POSITION,
+    MIN_FRAME_TIME,
     POSITION_CHANNELS,
     VALID_CHANNELS,
     Motion,
     Skeleton,
+    check_channel_range,
     check_finite,
 )
 
@@ -52,7 +59,7 @@ def parse_bvh(raw: bytes | str, path: str | Path | None = None) -> Motion:
         raise MocapFormatError(path, "empty file", 1)
     lines = text.splitlines()
     skeleton, motion_line = _parse_hierarchy(lines, path)
-    values, fps = _parse_motion(lines, motion_line, skeleton.n_channels, path)
+    values, fps = _parse_motion(lines, motion_line, skeleton, path)
     name = Path(path).stem if path is not None else ""
     return Motion(skeleton, values, fps, name=name, source=None if path is None else Path(path))
 
@@ -170,6 +177,8 @@ def _floats(tokens: list[str], n: int, path: str | Path | None, line_no: int, wh
         raise MocapFormatError(path, f"{what} has a non-numeric value", line_no) from None
     if not np.all(np.isfinite(vals)):
         raise MocapFormatError(path, f"{what} has a non-finite value", line_no)
+    if max(abs(v) for v in vals) > MAX_POSITION:
+        raise MocapFormatError(path, f"{what} is beyond +-{MAX_POSITION:g} file units", line_no)
     return vals
 
 
@@ -180,23 +189,30 @@ def _header_value(lines: list[str], i: int, prefix: str, path: str | Path | None
 
 
 def _parse_motion(
-    lines: list[str], motion_line: int, n_channels: int, path: str | Path | None
+    lines: list[str], motion_line: int, skeleton: Skeleton, path: str | Path | None
 ) -> tuple[np.ndarray, float]:
+    n_channels = skeleton.n_channels
     i = motion_line + 1
     frames_text = _header_value(lines, i, "Frames:", path)
     try:
         declared = int(frames_text)
     except ValueError:
-        raise MocapFormatError(path, f"bad frame count {frames_text!r}", i + 1) from None
+        raise MocapFormatError(path, f"bad frame count {frames_text[:30]!r}", i + 1) from None
     if declared < 0:
         raise MocapFormatError(path, f"negative frame count {declared}", i + 1)
+    if declared == 0:
+        raise MocapFormatError(path, "no frames (Frames: 0): a motion needs at least one", i + 1)
     time_text = _header_value(lines, i + 1, "Frame Time:", path)
     try:
         frame_time = float(time_text)
     except ValueError:
-        raise MocapFormatError(path, f"bad frame time {time_text!r}", i + 2) from None
-    if not np.isfinite(frame_time) or frame_time <= 0:
-        raise MocapFormatError(path, f"frame time must be positive, got {time_text}", i + 2)
+        raise MocapFormatError(path, f"bad frame time {time_text[:30]!r}", i + 2) from None
+    if not (MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME):  # NaN fails too
+        raise MocapFormatError(
+            path,
+            f"frame time {frame_time:g} s is outside [{MIN_FRAME_TIME:g}, {MAX_FRAME_TIME:g}] s",
+            i + 2,
+        )
     first = i + 2  # index of the first data line
     data_lines = lines[first:]
     while data_lines and not data_lines[-1].strip():
@@ -216,6 +232,7 @@ def _parse_motion(
         _locate_bad_row(data_lines, first, n_channels, path)
     values = flat.reshape(rows, n_channels)
     check_finite(values, path, first + 1)
+    check_channel_range(values, skeleton, path, first + 1)
     return values, fps_from_frame_time(frame_time)
 
 
@@ -247,6 +264,11 @@ def _locate_bad_row(
     raise MocapFormatError(path, "malformed motion data", first + 1)  # pragma: no cover
 
 
+#: tabs of indentation at most: deeper joints are indented like this level, so a chain of
+#: thousands of joints does not write a file quadratic in its depth (indentation is cosmetic)
+MAX_INDENT = 32
+
+
 def format_bvh(motion: Motion, precision: int = 6) -> str:
     """BVH text of a motion (tabs for indentation, like most exporters)."""
     sk = motion.skeleton
@@ -262,23 +284,27 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
     def vec(v: np.ndarray) -> str:
         return " ".join(f"{x:.{precision}f}" for x in v)
 
-    def emit(j: int, depth: int) -> None:
-        pad = "\t" * depth
+    # depth-first with an explicit stack (a deep chain must not hit the recursion limit):
+    # (joint, depth, opened) -- a joint is written when first popped, closed when popped again
+    stack: list[tuple[int, int, bool]] = [(0, 0, False)]
+    while stack:
+        j, depth, opened = stack.pop()
+        pad = "\t" * min(depth, MAX_INDENT)
+        if opened:
+            for e in ends[j]:
+                out.append(f"{pad}\tEnd Site")
+                out.append(f"{pad}\t{{")
+                out.append(f"{pad}\t\tOFFSET {vec(sk.end_offsets[e])}")
+                out.append(f"{pad}\t}}")
+            out.append(f"{pad}}}")
+            continue
         out.append(f"{pad}{'ROOT' if sk.parents[j] < 0 else 'JOINT'} {sk.names[j]}")
         out.append(f"{pad}{{")
         out.append(f"{pad}\tOFFSET {vec(sk.offsets[j])}")
         chans = sk.channels[j]
         out.append(f"{pad}\tCHANNELS {len(chans)}{''.join(' ' + c for c in chans)}")
-        for c in children[j]:
-            emit(c, depth + 1)
-        for e in ends[j]:
-            out.append(f"{pad}\tEnd Site")
-            out.append(f"{pad}\t{{")
-            out.append(f"{pad}\t\tOFFSET {vec(sk.end_offsets[e])}")
-            out.append(f"{pad}\t}}")
-        out.append(f"{pad}}}")
-
-    emit(0, 0)
+        stack.append((j, depth, True))
+        stack.extend((c, depth + 1, False) for c in reversed(children[j]))
     out += ["MOTION", f"Frames: {motion.n_frames}", f"Frame Time: {1.0 / motion.fps:.8f}"]
     buf = io.StringIO()
     buf.write("\n".join(out) + "\n")
@@ -288,8 +314,22 @@ def format_bvh(motion: Motion, precision: int = 6) -> str:
 
 
 def write_bvh(path: str | Path, motion: Motion, precision: int = 6) -> Path:
-    """Write a motion as BVH, atomically. Returns the path."""
+    """Write a motion as BVH, atomically. Returns the path. A motion :func:`read_bvh` would
+    refuse (non-finite or out-of-range values, a frame rate outside the bounds) is refused
+    before anything is written."""
     if not np.all(np.isfinite(motion.values)):
         raise MocapFormatError(path, "refusing to write non-finite channel values")
+    frame_time = float(f"{1.0 / motion.fps:.8f}")  # as format_bvh writes it
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
+        raise MocapFormatError(
+            path,
+            f"refusing to write {motion.fps:g} fps: a BVH frame time must be in "
+            f"[{MIN_FRAME_TIME:g}, {MAX_FRAME_TIME:g}] s",
+        )
+    try:
+        check_channel_range(motion.values, motion.skeleton, None, None)
+    except MocapFormatError as exc:
+        detail = str(exc).removeprefix("<input>: ")
+        raise MocapFormatError(path, f"refusing to write: {detail}") from None
     atomic_write_text(path, format_bvh(motion, precision))
     return Path(path)

@@ -1,8 +1,9 @@
 """Reading a motion file by its suffix: ``.bvh``, or a position ``.csv`` with its skeleton.
 
 The one place that maps a file name to a reader. A position CSV holds joint positions only: its
-bone graph comes from a ``.skel`` file (named, or the one beside the CSV) and its frame rate is
-not stated in the file (:data:`~affectmotion.mocap.positions.DEFAULT_POSITION_FPS` unless given).
+bone graph comes from a ``.skel`` file (named, its sidecar's, or the one beside the CSV) and its
+frame rate from its JSON sidecar (``x.csv.json``, what this project writes), else the one given,
+else :data:`~affectmotion.mocap.positions.DEFAULT_POSITION_FPS` (the MoDa files state none).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from pathlib import Path
 
 from affectmotion.errors import MocapFormatError
 from affectmotion.mocap.bvh import read_bvh
-from affectmotion.mocap.positions import DEFAULT_POSITION_FPS, PointMotion, read_position_csv
+from affectmotion.mocap.positions import PointMotion, read_position_csv
 from affectmotion.mocap.skeleton import Motion
 
 #: the suffixes :func:`read_motion` reads
@@ -26,7 +27,8 @@ def read_motion(
     Args:
         path: a ``.bvh`` or ``.csv`` file (the suffix, in any case, picks the reader).
         skeleton: the ``.skel`` bone graph of a position CSV (default: the one beside it).
-        fps: the frame rate of a position CSV (default 120); ignored for BVH, which states it.
+        fps: the frame rate of a position CSV that states none (no sidecar; default 120);
+            ignored for BVH and for a CSV with a sidecar, which state it.
 
     Raises:
         MocapFormatError: naming the file, for another suffix, a missing file or bad content.
@@ -37,8 +39,10 @@ def read_motion(
         raise MocapFormatError(
             path, f"not a motion file ({suffix or 'no suffix'}): expected .bvh or a position .csv"
         )
+    if path.is_dir():
+        raise MocapFormatError(path, "is a folder, not a motion file")
     if not path.is_file():
         raise MocapFormatError(path, "no such file")
     if suffix == ".bvh":
         return read_bvh(path)
-    return read_position_csv(path, skeleton, fps=DEFAULT_POSITION_FPS if fps is None else fps)
+    return read_position_csv(path, skeleton, fps=fps)

@@ -4,6 +4,10 @@ An integer ratio (120 -> 30 fps) keeps every k-th frame exactly (from frame ``ph
 phases of a fast recording give k different clips at the slow rate); any other ratio interpolates
 positions linearly and joint rotations by quaternion slerp, then writes them back as continuous
 Euler angles in each joint's own order.
+
+The target rate must lie within the readers' bounds (0.1 to 10,000 fps,
+:mod:`affectmotion.mocap.skeleton`), and a resampled motion may hold at most
+:data:`MAX_RESAMPLED_VALUES` numbers: both are checked before anything is allocated.
 """
 
 from __future__ import annotations
@@ -19,14 +23,24 @@ from affectmotion.mocap.rotations import (
     euler_quaternions,
     slerp,
 )
-from affectmotion.mocap.skeleton import Motion
+from affectmotion.mocap.skeleton import MAX_FRAME_TIME, MIN_FRAME_TIME, Motion
+
+#: most numbers (frames x channels) a resampled motion may hold (400 MB of float64)
+MAX_RESAMPLED_VALUES = 50_000_000
 
 
-def _sample_times(n_frames: int, fps_in: float, fps_out: float) -> np.ndarray:
-    """Source frame coordinates (fractional) of the output frames."""
+def _sample_times(
+    n_frames: int, fps_in: float, fps_out: float, width: int = 1, name: str = ""
+) -> np.ndarray:
+    """Source frame coordinates (fractional) of the output frames (``width`` numbers each)."""
     if fps_out <= 0 or not np.isfinite(fps_out):
         raise ConfigError(f"target fps must be positive, got {fps_out}")
     n_out = int(np.floor((n_frames - 1) * fps_out / fps_in + 1e-9)) + 1
+    if n_out * max(width, 1) > MAX_RESAMPLED_VALUES:
+        raise ConfigError(
+            f"motion {name!r}: {n_frames} frames at {fps_in:g} fps resampled to {fps_out:g} fps "
+            f"would be {n_out} frames of {width} values, more than {MAX_RESAMPLED_VALUES:,}"
+        )
     return np.arange(n_out) * (fps_in / fps_out)
 
 
@@ -48,8 +62,9 @@ def resample(
     None). ``phase`` (only for an integer ratio k, 0 <= phase < k) is the first frame kept."""
     if fps is None:
         return motion
-    if not np.isfinite(fps) or fps <= 0:
-        raise ConfigError(f"target fps must be positive, got {fps}")
+    lo, hi = 1.0 / MAX_FRAME_TIME, 1.0 / MIN_FRAME_TIME
+    if not (np.isfinite(fps) and lo <= fps <= hi):
+        raise ConfigError(f"target fps must be in [{lo:g}, {hi:g}], got {fps:g}")
     step = _integer_step(motion.fps, fps)
     if phase and (step is None or not 0 <= phase < step):
         raise ConfigError(
@@ -62,7 +77,7 @@ def resample(
         if step is not None:
             new = pos[phase::step].copy()
         else:
-            t = _sample_times(motion.n_frames, motion.fps, fps)
+            t = _sample_times(motion.n_frames, motion.fps, fps, 3 * len(motion.names), motion.name)
             i0 = np.minimum(np.floor(t).astype(int), motion.n_frames - 1)
             i1 = np.minimum(i0 + 1, motion.n_frames - 1)
             w = (t - i0)[:, None, None]
@@ -77,7 +92,7 @@ def resample(
 
 def _resample_bvh(motion: Motion, fps: float) -> Motion:
     sk = motion.skeleton
-    t = _sample_times(motion.n_frames, motion.fps, fps)
+    t = _sample_times(motion.n_frames, motion.fps, fps, sk.n_channels, motion.name)
     i0 = np.minimum(np.floor(t).astype(int), motion.n_frames - 1)
     i1 = np.minimum(i0 + 1, motion.n_frames - 1)
     w = t - i0

@@ -1,12 +1,15 @@
 """Skeletons and BVH-style motions: joints, parents, offsets, channel orders, forward kinematics.
 
-Conventions (the ones Blender and three.js use when they import BVH):
+Conventions (the BVH convention, and Blender's when it imports BVH):
 
 - joints are stored in file order, so ``parents[j] < j`` and the root is joint 0;
 - a joint's rotation channels are intrinsic Euler angles in the order they are listed
   (``Zrotation Xrotation Yrotation`` -> ``R = Rz @ Rx @ Ry``), in degrees;
 - a joint with position channels takes its local translation from them (the OFFSET is then only
-  the rest pose); a joint without them is translated by its OFFSET;
+  the rest pose); a joint without them is translated by its OFFSET. three.js's ``BVHLoader``
+  differs here: it *adds* the position channels to the OFFSET, so a file with position channels
+  on a non-root joint (Bandai: every joint) or a non-zero root OFFSET plays otherwise there.
+  :mod:`affectmotion.mocap.convention` writes the layout on which all readers agree;
 - the world position of joint j is ``pos[parent] + R_world[parent] @ t_local[j]`` and its world
   rotation is ``R_world[parent] @ R_local[j]``.
 """
@@ -62,6 +65,10 @@ class Skeleton:
     channels: list[tuple[str, ...]]
     end_parents: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     end_offsets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    # the column layout of ``channels`` (recomputed when ``channels`` is reassigned): one
+    # lookup per call, so per-joint queries stay O(1) on a skeleton of thousands of joints
+    _layout_of: list | None = field(default=None, init=False, repr=False, compare=False)
+    _layout_cache: tuple = field(default=(), init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.parents = np.asarray(self.parents, dtype=np.int64)
@@ -107,20 +114,27 @@ class Skeleton:
             f"{n}.{c}" for n, chans in zip(self.names, self.channels, strict=True) for c in chans
         ]
 
+    def _columns(self) -> tuple:
+        """:func:`_layout` of the channels, cached while ``channels`` is the same list."""
+        if self._layout_of is not self.channels:
+            self._layout_cache = _layout(tuple(self.channels))
+            self._layout_of = self.channels
+        return self._layout_cache
+
     def channel_start(self) -> np.ndarray:
         """``(J,)`` first column of each joint's channels."""
-        return np.array(_layout(tuple(self.channels))[0], dtype=np.int64)
+        return np.array(self._columns()[0], dtype=np.int64)
 
     def rotation_order(self, joint: int) -> str:
         """Intrinsic Euler order of a joint's rotation channels, e.g. ``'ZXY'`` ('' if none)."""
-        return _layout(tuple(self.channels))[1][joint]
+        return self._columns()[1][joint]
 
     def rotation_columns(self, joint: int) -> list[int]:
-        return list(_layout(tuple(self.channels))[2][joint])
+        return list(self._columns()[2][joint])
 
     def position_columns(self, joint: int) -> list[int]:
         """Columns of X, Y, Z position channels, in X, Y, Z order (empty if the joint has none)."""
-        return list(_layout(tuple(self.channels))[3][joint])
+        return list(self._columns()[3][joint])
 
     def index(self, name: str) -> int:
         try:
@@ -285,6 +299,47 @@ class Motion:
     def slice(self, start: int, stop: int) -> Motion:
         return Motion(
             self.skeleton, self.values[start:stop].copy(), self.fps, self.name, self.source
+        )
+
+
+#: physical bounds a file's values must keep (checked when reading and writing, refused beyond
+#: them): a frame time in [MIN_FRAME_TIME, MAX_FRAME_TIME] seconds (10,000 fps to 0.1 fps),
+#: rotation channels within +-MAX_ANGLE degrees (2,777 turns: the continuous angles of a figure
+#: turning 9 degrees a frame for an hour at 30 fps stay inside), positions and offsets within
+#: +-MAX_POSITION file units (100 km in centimetres, 10 km in millimetres)
+MIN_FRAME_TIME = 1e-4
+MAX_FRAME_TIME = 10.0
+MAX_ANGLE = 1e6
+MAX_POSITION = 1e7
+
+
+def check_frame_rate(
+    fps: float, path: str | Path | None, line: int | None = None, what: str = "frame rate"
+) -> None:
+    """Raise :class:`MocapFormatError` unless ``fps`` is within the bounds above."""
+    lo, hi = 1.0 / MAX_FRAME_TIME, 1.0 / MIN_FRAME_TIME
+    if not (np.isfinite(fps) and lo <= fps <= hi):
+        raise MocapFormatError(path, f"{what} {fps:g} fps is outside [{lo:g}, {hi:g}] fps", line)
+
+
+def check_channel_range(
+    values: np.ndarray, skeleton: Skeleton, path: str | Path | None, first_line: int | None
+) -> None:
+    """Raise :class:`MocapFormatError` naming the first frame and channel beyond the physical
+    bounds (``MAX_ANGLE`` degrees for rotations, ``MAX_POSITION`` for positions)."""
+    is_rot = np.array([c in ROTATION_CHANNELS for chans in skeleton.channels for c in chans])
+    bound = np.where(is_rot, MAX_ANGLE, MAX_POSITION)
+    bad = ~(np.abs(values) <= bound)  # NaN counts as out of range
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        col = int(np.flatnonzero(bad[row])[0])
+        line = None if first_line is None else first_line + row
+        unit = "degrees" if is_rot[col] else "file units"
+        raise MocapFormatError(
+            path,
+            f"frame {row}: {skeleton.channel_names()[col]} = {values[row, col]:g} is beyond "
+            f"+-{bound[col]:g} {unit}",
+            line,
         )
 
 

@@ -16,6 +16,7 @@ from affectmotion.model.checkpoint import (
 from affectmotion.model.crbm import CRBM, CRBMConfig
 from affectmotion.model.fcrbm import FCRBM, Conditioning, FCRBMConfig
 from affectmotion.model.gibbs import GibbsKernel, GibbsModel
+from affectmotion.model.mlp import MLP, MLPConfig
 from affectmotion.model.protocol import (
     CDResult,
     ConditionalRBM,
@@ -28,6 +29,7 @@ __all__ = [
     "CRBM",
     "FCRBM",
     "FORMAT_VERSION",
+    "MLP",
     "Backend",
     "CDResult",
     "CRBMConfig",
@@ -39,6 +41,7 @@ __all__ = [
     "GibbsKernel",
     "GibbsModel",
     "LinearAR",
+    "MLPConfig",
     "Predictor",
     "RepeatLast",
     "SamplingKernel",

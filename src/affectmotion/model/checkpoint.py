@@ -31,6 +31,7 @@ from affectmotion.mocap.skeleton import Skeleton
 from affectmotion.model.backend import Backend
 from affectmotion.model.crbm import CRBM, CRBMConfig
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
+from affectmotion.model.mlp import MLP, MLPConfig
 from affectmotion.model.protocol import ConditionalRBM
 from affectmotion.representation.base import Representation
 
@@ -165,12 +166,16 @@ class Checkpoint:
 # -- models ----------------------------------------------------------------------------------
 def _model_classes(
     kind: str,
-) -> tuple[type[FCRBM] | type[CRBM], type[FCRBMConfig] | type[CRBMConfig]]:
-    """The model and config classes of a checkpoint's model kind ("fcrbm", "crbm")."""
+) -> tuple[
+    type[FCRBM] | type[CRBM] | type[MLP], type[FCRBMConfig] | type[CRBMConfig] | type[MLPConfig]
+]:
+    """The model and config classes of a checkpoint's model kind ("fcrbm", "crbm", "mlp")."""
     if kind == "fcrbm":
         return FCRBM, FCRBMConfig
     if kind == "crbm":
         return CRBM, CRBMConfig
+    if kind == "mlp":
+        return MLP, MLPConfig
     raise CheckpointError(f"unknown model kind {kind!r}")
 
 

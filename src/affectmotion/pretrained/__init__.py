@@ -5,7 +5,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from affectmotion.errors import AffectMotionError
+from affectmotion.errors import AffectMotionError, CheckpointError
 
 MODELS = {
     "bandai-walk": "fcrbm-bandai-walk.npz",
@@ -19,12 +19,16 @@ DEFAULT = "bandai-walk"
 LONG_TRAINED = "bandai-walk-2000"
 
 
+def model_names(mark_default: bool = False) -> str:
+    """The shipped models' names as a list for messages and ``--help``, from :data:`MODELS`
+    (``bandai-walk (default), ...`` with ``mark_default``)."""
+    return ", ".join(f"{n} (default)" if mark_default and n == DEFAULT else n for n in MODELS)
+
+
 def model_path(name: str = DEFAULT) -> Path:
     """Path of a shipped checkpoint by corpus name; a clear error if it is not installed."""
     if name not in MODELS:
-        raise AffectMotionError(
-            f"no pretrained model named {name!r}: choose one of {', '.join(MODELS)}"
-        )
+        raise CheckpointError(f"no pretrained model named {name!r}: choose one of {model_names()}")
     path = Path(str(resources.files("affectmotion.pretrained") / MODELS[name]))
     if not path.is_file():
         raise AffectMotionError(
@@ -41,11 +45,18 @@ def default_model_path() -> Path:
 
 def resolve_model(arg: str | Path | None) -> Path:
     """A ``--model`` argument as a checkpoint path: None for the default, the name of a shipped
-    model (``bandai-walk``, ``bandai-walk-2000``, ``bandai-walk-tempo``, ``moda-positions``)
-    when no file of that name exists, else a path."""
+    model (:data:`MODELS`: ``bandai-walk``, ``bandai-walk-2000``, ``bandai-walk-tempo``,
+    ``moda-positions``) when no file of that name exists, else a path. A bare name (no folder,
+    no suffix) that is neither a file nor a shipped model is a :class:`CheckpointError` that
+    lists the shipped models."""
     if arg is None or str(arg) == "":
         return default_model_path()
     path = Path(arg)
     if str(arg) in MODELS and not path.exists():
         return model_path(str(arg))
+    if not path.exists() and not path.suffix and len(path.parts) == 1:
+        raise CheckpointError(
+            f"model {str(arg)!r}: no such checkpoint file or shipped model; the shipped models "
+            f"are {model_names()}"
+        )
     return path

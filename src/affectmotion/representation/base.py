@@ -19,9 +19,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from affectmotion.errors import ConfigError
-from affectmotion.mocap.positions import PointMotion
-from affectmotion.mocap.skeleton import Motion, Skeleton
+from affectmotion.errors import ConfigError, MocapFormatError
+from affectmotion.mocap.positions import PointMotion, check_position_range
+from affectmotion.mocap.skeleton import Motion, Skeleton, check_channel_range
 from affectmotion.representation.layout import ColumnLayout
 from affectmotion.representation.root import RootStart, integrate_ground
 from affectmotion.representation.stepwise import StepwiseInverse
@@ -29,6 +29,9 @@ from affectmotion.representation.stepwise import StepwiseInverse
 STATE_VERSION = 2
 CONSTANT_TOL = 1e-6  # a dimension whose range over the corpus is below this is constant
 STD_FLOOR = 1e-3  # in the dimension's own units: keeps near-constant dims from blowing up
+#: a fitted standard deviation above this is absurd (far beyond any feature of motions within
+#: the readers' physical bounds, :mod:`affectmotion.mocap.skeleton`): fit refuses it
+MAX_STD = 1e9
 
 #: a representation's state: its arrays and its JSON metadata (see :meth:`Representation.to_state`)
 StateArrays = dict[str, np.ndarray]
@@ -108,9 +111,13 @@ class Representation:
                     "resample first (affectmotion.mocap.resample)"
                 )
         self.kind_ = self.kind
+        for m in motions:
+            _check_values(m)
         self._fit_structure(motions)
         self.layout_ = self._layout()
         per_motion = [self._raw_features(m) for m in motions]
+        for m, r in zip(motions, per_motion, strict=True):
+            _check_features(m, r, self.layout_.names)
         raw = np.concatenate(per_motion, axis=0)
         self.all_names_ = self.layout_.names
         lo, hi = raw.min(axis=0), raw.max(axis=0)
@@ -119,6 +126,16 @@ class Representation:
         kept = raw[:, self.keep_]
         self.mean_ = kept.mean(axis=0)
         self.std_ = np.maximum(kept.std(axis=0), self.std_floor)
+        bad = ~(self.std_ <= MAX_STD)  # NaN or inf too
+        if bad.any():
+            col = [n for n, k in zip(self.all_names_, self.keep_, strict=True) if k][
+                int(np.flatnonzero(bad)[0])
+            ]
+            raise ConfigError(
+                f"the motions' {col} varies absurdly (standard deviation "
+                f"{float(self.std_[bad][0]):g}, more than {MAX_STD:g}): check the files for "
+                "outlying values"
+            )
         # the range of the standardised rows, for generation's range guard
         self.row_min_ = (kept.min(axis=0) - self.mean_) / self.std_
         self.row_max_ = (kept.max(axis=0) - self.mean_) / self.std_
@@ -258,3 +275,25 @@ class Representation:
     def _check_fitted(self) -> None:
         if not hasattr(self, "keep_"):
             raise ConfigError("this Representation is not fitted yet: call fit(motions) first")
+
+
+def _check_values(motion: Motion | PointMotion) -> None:
+    """Refuse a motion with values a reader would refuse (non-finite or beyond the physical
+    bounds of :mod:`affectmotion.mocap.skeleton`), naming its file (or name) and frame."""
+    where = motion.source or motion.name or None
+    if isinstance(motion, PointMotion):
+        check_position_range(motion.positions.reshape(motion.n_frames, -1), where, None)
+    elif isinstance(motion, Motion):
+        check_channel_range(motion.values, motion.skeleton, where, None)
+
+
+def _check_features(motion: Motion | PointMotion, raw: np.ndarray, names: Sequence[str]) -> None:
+    """Refuse a motion whose raw features are not finite (naming its file, frame and column)."""
+    bad = ~np.isfinite(raw)
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        col = names[int(np.flatnonzero(bad[row])[0])]
+        raise MocapFormatError(
+            motion.source or motion.name or None,
+            f"frame {row}: its {col} feature is not finite (NaN or inf): values out of range?",
+        )

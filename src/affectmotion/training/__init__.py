@@ -13,6 +13,7 @@ from affectmotion.training.config import (
     load_config,
 )
 from affectmotion.training.dataset import PreparedData, TrainingSet, prepare_data
+from affectmotion.training.mlp import MLPTrainConfig, train_mlp, train_mlp_baseline
 from affectmotion.training.pipeline import (
     resume,
     train,
@@ -25,6 +26,7 @@ from affectmotion.training.trainer import Trainer, TrainingDivergedError, TrainR
 
 __all__ = [
     "DataConfig",
+    "MLPTrainConfig",
     "ModelConfig",
     "PreparedData",
     "RunConfig",
@@ -41,6 +43,8 @@ __all__ = [
     "seed_windows",
     "train",
     "train_crbm_baseline",
+    "train_mlp",
+    "train_mlp_baseline",
     "train_without_zone",
     "vet_again",
     "vet_seeds",

@@ -21,13 +21,21 @@ from affectmotion.training.dataset import PreparedData, prepare_data
 
 
 def load_clips(
-    corpus: str, data_root: str | Path | None, data: DataConfig, progress: bool = False
+    corpus: str,
+    data_root: str | Path | None,
+    data: DataConfig,
+    progress: bool = False,
+    *,
+    allow_outside: bool = False,
+    allow_duplicates: bool = False,
 ) -> list[Clip]:
     """The recorded clips of ``corpus`` at ``data.fps`` (with ``data.phases``, every phase of
-    a faster recording)."""
+    a faster recording); ``allow_outside``, ``allow_duplicates``: a manifest's rules."""
+    rules = {"allow_outside": allow_outside, "allow_duplicates": allow_duplicates}
     if data.phases:
-        return phase_shifted(load_corpus(corpus, data_root, fps=None, progress=progress), data.fps)
-    return load_corpus(corpus, data_root, fps=data.fps, progress=progress)
+        clips = load_corpus(corpus, data_root, fps=None, progress=progress, **rules)
+        return phase_shifted(clips, data.fps)
+    return load_corpus(corpus, data_root, fps=data.fps, progress=progress, **rules)
 
 
 def with_training_copies(
@@ -66,11 +74,16 @@ def training_data_of(
     data_root: str | Path | None,
     data: DataConfig,
     where: str,
+    *,
+    allow_outside: bool = False,
+    allow_duplicates: bool = False,
 ) -> tuple[list[Clip], PreparedData]:
     """The clips (copies included) and prepared data ``checkpoint`` was trained on, rebuilt
     from ``corpus`` by ``data`` with its representation and held-out split; refused (naming
-    ``where``) when the corpus no longer has those clips."""
-    clips, _scale = with_training_copies(load_clips(corpus, data_root, data), data)
+    ``where``) when the corpus no longer has those clips. ``allow_outside``,
+    ``allow_duplicates``: a manifest's rules."""
+    rules = {"allow_outside": allow_outside, "allow_duplicates": allow_duplicates}
+    clips, _scale = with_training_copies(load_clips(corpus, data_root, data, **rules), data)
     prep = prepare_data(
         clips,
         checkpoint.context,

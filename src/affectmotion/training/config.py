@@ -252,16 +252,29 @@ def builtin_config_path(name: str) -> Path:
     return Path(str(ref))
 
 
+def builtin_config_names() -> list[str]:
+    """The names of the configs shipped with the package (``paper``, ``small``)."""
+    folder = resources.files("affectmotion").joinpath("configs")
+    return sorted(f.name[: -len(".toml")] for f in folder.iterdir() if f.name.endswith(".toml"))
+
+
 def load_config(path: str | Path) -> RunConfig:
-    """Read a TOML config; a name without a suffix that is not a file (``paper``, ``small``)
-    names a built-in one, also where a folder of that name exists."""
+    """Read a TOML config. A built-in config's bare name (``paper``, ``small``) always names
+    the built-in one, whatever the current folder holds under that name (a folder, a file: the
+    README's ``reproduce paper --out paper/`` makes one); ``./paper`` or ``paper.toml`` names a
+    file. Another name without a suffix that is not a file is looked up among the built-ins."""
     p = Path(path)
-    if not p.suffix and not p.is_file():
+    names = builtin_config_names()
+    builtin = str(path) in names or (not p.suffix and not p.is_file())
+    if builtin:
         p = builtin_config_path(str(path))
     try:
         d = tomllib.loads(p.read_text(encoding="utf-8"))
     except (FileNotFoundError, IsADirectoryError) as exc:
-        raise ConfigError(f"{p}: no such config file") from exc
+        known = f"; the built-in configs are {', '.join(names)}" if builtin else ""
+        raise ConfigError(f"{path}: no such config file{known}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not a TOML text file: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
     return RunConfig.from_dict(d, where=str(p))
@@ -280,6 +293,7 @@ __all__ = [
     "ModelConfig",
     "RunConfig",
     "TrainConfig",
+    "builtin_config_names",
     "builtin_config_path",
     "load_config",
     "stored_config",

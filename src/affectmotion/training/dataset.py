@@ -6,6 +6,10 @@ Held-out split: ``holdout`` is a list of fnmatch patterns matched against clip n
 skipping a group whose removal would leave an affect zone with fewer than two training clips or
 less than half of its clips (so zones recorded only twice, like Bandai dataset-1's, stay whole).
 A group never straddles the split.
+
+A clip needs more frames than the model's order (``order + 1``: one target with its N-frame
+past) to add anything to training; shorter labelled clips are refused by :func:`prepare_data`
+with one error naming them all (never silently counted as clips that add no frames).
 """
 
 from __future__ import annotations
@@ -254,6 +258,15 @@ def prepare_data(
             f"no clip has the context label(s) {', '.join(coding.names)} "
             f"({len(clips)} clips without them)"
         )
+    short = [c for c in labelled if c.n_frames <= order]
+    if short:
+        names = ", ".join(f"{c.motion.source or c.name} ({c.n_frames})" for c in short[:10])
+        more = f" and {len(short) - 10} more" if len(short) > 10 else ""
+        raise ConfigError(
+            f"{len(short)} clip(s) have no more frames than the model's order {order} and "
+            f"would add no training frames: {names}{more}; each needs at least {order + 1} "
+            "frames at the training frame rate: remove them from the corpus"
+        )
     train, held = split_holdout(labelled, holdout, coding)
     if representation is None:
         representation = Representation().fit([c.motion for c in train])
@@ -271,11 +284,19 @@ def checkpoint_training_set(checkpoint: Checkpoint, clips: Sequence[Clip]) -> Tr
     """The TrainingSet of a checkpoint's training clips among ``clips`` (all of them if it names
     none), in its representation, coding and order."""
     names = set(checkpoint.meta.train_clips)
-    use = [c for c in clips if not names or c.name in names]
-    if not use:
+    data = clips_set(checkpoint, [c for c in clips if not names or c.name in names])
+    if data is None:
         raise ConfigError("none of the checkpoint's training clips is in the corpus given")
+    return data
+
+
+def clips_set(checkpoint: Checkpoint, clips: Sequence[Clip]) -> TrainingSet | None:
+    """The TrainingSet of ``clips`` in a checkpoint's representation, coding and order (None
+    for no clips)."""
+    if not clips:
+        return None
     prep = prepare_data(
-        use,
+        clips,
         checkpoint.context,
         int(checkpoint.model.order),
         holdout=["none"],

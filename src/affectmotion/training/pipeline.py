@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from affectmotion.affect import ZONES
+from affectmotion.atomic import check_writable, remove_stale_temps
 from affectmotion.corpus import load_corpus
 from affectmotion.corpus.clip import Clip
 from affectmotion.errors import ConfigError
@@ -72,6 +73,8 @@ def train(
     device: str | None = None,
     progress: bool = False,
     say: Say = None,
+    allow_outside: bool = False,
+    allow_duplicates: bool = False,
 ) -> Checkpoint:
     """Train an FCRBM on the recorded ``clips`` by ``config`` (default: the paper's settings).
 
@@ -80,7 +83,9 @@ def train(
     ``corpus`` names a list's corpus in ``meta``. The clips get their copies at
     ``data.time_scales`` and, with a tempo context, their tempo labels (in place); the clips
     without every context label are left out; ``data.holdout`` splits off the held-out clips;
-    the representation is fitted on the training clips. The weights come from ``seed`` (an int,
+    the representation is fitted on the training clips (a manifest's files outside its folder
+    need ``allow_outside``, a file listed twice ``allow_duplicates``). The weights come from
+    ``seed`` (an int,
     recorded in the checkpoint's config, or a Generator), which then drives the training. With
     ``out`` the checkpoint is written there every ``checkpoint_every`` epochs and at the end,
     with a JSON-lines ``log`` of the epochs if given. At the end the seed windows are vetted
@@ -89,7 +94,8 @@ def train(
     xp = get_backend(backend, device)
     t0 = time.perf_counter()
     if isinstance(clips, str):
-        corpus, clips = clips, load_clips(clips, data_root, config.data, progress)
+        rules = {"allow_outside": allow_outside, "allow_duplicates": allow_duplicates}
+        corpus, clips = clips, load_clips(clips, data_root, config.data, progress, **rules)
     clips, scale = with_training_copies(clips, config.data)
     coding = coding_of(config)
     prep = prepare_data(clips, coding, config.model.order, holdout=config.data.holdout)
@@ -131,9 +137,12 @@ def resume(
     device: str | None = None,
     progress: bool = False,
     say: Say = None,
+    allow_outside: bool = False,
+    allow_duplicates: bool = False,
 ) -> Checkpoint:
     """Continue the run in ``checkpoint_path`` (rewritten as it goes) on the clips it was
-    trained on, rebuilt from its corpus under ``data_root``; it ends with the weights of an
+    trained on, rebuilt from its corpus under ``data_root`` (a manifest by the rules
+    ``allow_outside``, ``allow_duplicates``); it ends with the weights of an
     uninterrupted run. ``overrides`` (``{(section, key): value}``) may change ``epochs``,
     ``checkpoint_every`` and ``eval_every``; any other must repeat the run's own value, and
     ``corpus``, if given, its corpus."""
@@ -146,7 +155,9 @@ def resume(
     own = ckpt.meta.corpus
     if corpus and corpus != own:
         raise ConfigError(f"--resume: corpus {corpus!r} differs from {own!r}")
-    clips, prep = training_data_of(ckpt, corpus or own, data_root, config.data, f"--resume {path}")
+    rules = {"allow_outside": allow_outside, "allow_duplicates": allow_duplicates}
+    where = f"--resume {path}"
+    clips, prep = training_data_of(ckpt, corpus or own, data_root, config.data, where, **rules)
     template = dataclasses.replace(
         ckpt,
         seeds=seed_candidates(prep.train, clips, config.data),
@@ -175,6 +186,11 @@ def _fit(
 ) -> Checkpoint:
     """Train ``template.model`` on ``prep``, then keep the seed windows it walks on from."""
     cfg, xp = config.train, template.model.xp
+    if out is not None:
+        check_writable(out)  # a read-only or missing folder fails now, not after training
+        stale = remove_stale_temps(out)  # this run is the one writer of ``out``
+        if stale and say is not None:
+            say(f"removed {len(stale)} stale temporary file(s) of {out} (an interrupted write)")
     if say is not None:
         held = prep.heldout.n_frames if prep.heldout is not None else 0
         say(
@@ -200,7 +216,7 @@ def _fit(
     trained = trainer.checkpoint()
     if xp.name != "numpy":  # vetted (and returned) on the CPU, as a loaded checkpoint is
         trained = dataclasses.replace(trained, model=trained.model.to(get_backend("numpy")))
-    vetted, vetting = with_vetted_seeds(trained, clips, config.data.vet_seconds)
+    vetted, vetting = with_vetted_seeds(trained, clips, config.data.vet_seconds, progress=progress)
     if out is not None:
         save_checkpoint(out, vetted)
     if say is not None:
@@ -274,19 +290,24 @@ def vet_again(
     seconds: float,
     seed_balance: str | None = None,
     where: str = "the model",
+    allow_outside: bool = False,
+    allow_duplicates: bool = False,
+    progress: bool = False,
 ) -> tuple[Checkpoint, Vetting]:
     """``checkpoint`` (weights unchanged) with the seed windows it walks on from for
     ``seconds``, against its recorded training clips from its corpus under ``data_root``. With
     ``seed_balance`` the candidate windows are chosen again from the training clips (copies
     included), shared equally among the values of that clip label; else its own windows are
-    tried."""
+    tried. A manifest corpus is read by the rules ``allow_outside``, ``allow_duplicates``;
+    ``progress`` shows the vetting's progress bars."""
+    rules = {"allow_outside": allow_outside, "allow_duplicates": allow_duplicates}
     corpus = checkpoint.meta.corpus
     names = checkpoint.meta.train_clips
     if not corpus or not names:
         raise ConfigError(f"{where}: the checkpoint does not name its training corpus and clips")
     candidates = None
     if seed_balance is None:
-        clips = load_corpus(corpus, data_root, fps=float(checkpoint.representation.fps_))
+        clips = load_corpus(corpus, data_root, fps=float(checkpoint.representation.fps_), **rules)
     else:
         stored = dict(checkpoint.config.get("data", {}))
         checkpoint = dataclasses.replace(
@@ -294,11 +315,11 @@ def vet_again(
             config={**checkpoint.config, "data": {**stored, "seed_balance": seed_balance}},
         )
         data = stored_config(checkpoint.config, where).data
-        clips, prep = training_data_of(checkpoint, corpus, data_root, data, where)
+        clips, prep = training_data_of(checkpoint, corpus, data_root, data, where, **rules)
         candidates = seed_candidates(prep.train, clips, data)
     if seconds > 0 and not recorded_clips(clips, names):
         raise ConfigError(
             f"{where}: corpus {corpus!r} under {data_root}: no recorded clip of the training "
             "set to take the reference from"
         )
-    return with_vetted_seeds(checkpoint, clips, seconds, candidates)
+    return with_vetted_seeds(checkpoint, clips, seconds, candidates, progress=progress)

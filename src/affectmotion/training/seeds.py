@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
 from affectmotion.corpus.clip import TIME_SCALE, Clip
 from affectmotion.generate import quality
@@ -141,7 +142,7 @@ class Vetting:
         }
 
     def lines(self) -> list[str]:
-        """One printable line per zone."""
+        """One printable line per zone, then the summary (:meth:`summary_line`)."""
         if self.skipped:
             return [f"seed windows not vetted: {self.skipped}"]
         out = []
@@ -150,20 +151,40 @@ class Vetting:
             for src, state in self.dropped.get(zone, []):
                 by_source.setdefault(src, []).append(_state(state))
             tried = self.candidates.get(zone, len(s))
-            if zone in self.kept_all:
-                states = sorted({st for sts in by_source.values() for st in sts})
-                out.append(
-                    f"{zone}: none of the {tried} seed windows kept walking at "
-                    f"{', '.join(states)}, so all are kept"
-                )
-                continue
             line = f"{zone}: {len(s)} of {tried} seed windows kept"
-            if by_source:
+            if zone in self.kept_all:
+                # nothing to choose between: no window walks on at every state (usual for a
+                # small or briefly trained model), so the zone keeps its windows as trained
+                line += " (as trained: none walks on at every state it seeds, none preferred)"
+            elif by_source:
                 line += "; dropped " + ", ".join(
                     f"{src} (stopped at {' and '.join(sts)})" for src, sts in by_source.items()
                 )
             out.append(line)
+        out.append(self.summary_line())
         return out
+
+    def summary_line(self) -> str:
+        """``seed vetting (10 s at 17 states): kept 16 of 16 windows in 9 zones; dropped none``,
+        and how many zones kept their windows as trained (none preferred)."""
+        if self.skipped:
+            return f"seed windows not vetted: {self.skipped}"
+        kept = sum(len(s) for s in self.seeds.values())
+        tried = sum(self.candidates.get(z, len(s)) for z, s in self.seeds.items())
+        dropped = {z: self.candidates.get(z, len(s)) - len(s) for z, s in self.seeds.items()}
+        dropped = {z: n for z, n in dropped.items() if n}
+        line = (
+            f"seed vetting ({self.seconds:g} s at {_n(len(self.states), 'state')}): kept {kept} "
+            f"of {_n(tried, 'window')} in {_n(len(self.seeds), 'zone')}; dropped "
+        )
+        line += f"{sum(dropped.values())} in {', '.join(sorted(dropped))}" if dropped else "none"
+        if self.kept_all:
+            line += f"; {_n(len(self.kept_all), 'zone')} kept as trained (none preferred)"
+        return line
+
+
+def _n(count: int, word: str) -> str:
+    return f"{count} {word}" + ("" if count == 1 else "s")
 
 
 def _state(state: tuple[float, float]) -> str:
@@ -193,11 +214,13 @@ def vet_seeds(
     n_gibbs: int = DEFAULT_GIBBS,
     guard: float | None = DEFAULT_GUARD,
     states: Sequence[tuple[float, float]] | None = None,
+    progress: bool = False,
 ) -> Vetting:
     """Keep the windows of ``candidates`` (default the checkpoint's seeds) whose streams stay
     bounded, walking and moving for ``seconds`` at every one of ``states`` (default
     :func:`probe_states`) their zone seeds; all probes run as one batch, stream ``i`` with
-    child ``i`` of ``rng``."""
+    child ``i`` of ``rng``. ``progress`` shows a bar over the frames generated, then one over
+    the windows checked."""
     seeds = dict(candidates if candidates is not None else checkpoint.seeds)
     if seconds <= 0:
         return Vetting(seeds, 0.0, skipped="vetting switched off")
@@ -220,10 +243,16 @@ def vet_seeds(
     sampler = Sampler.for_checkpoint(ck, n_gibbs, DEFAULT_INIT_NOISE, guard)
     seed_rows = np.stack(rows).astype(np.float32)
     values = np.stack(contexts)
+    streams = sampler.streams(seed_rows, stream_rngs(rng, len(rows)))
+    z = np.asarray(ck.encode_context(values), dtype=np.float32)
+    out = np.empty((len(rows), frames, sampler.n_visible), np.float32)
+    what = f"vetting {len(rows)} seed probes"
     with np.errstate(all="ignore"):  # a diverging stream is a failed probe, not an error
-        out = sampler.streams(seed_rows, stream_rngs(rng, len(rows))).run(ck.encode_context(values))
+        for t in tqdm(range(frames), what, unit="frame", disable=not progress, leave=False):
+            out[:, t] = streams.step(z[:, t])  # as Streams.run, with this bar
     failed: dict[str, dict[int, list[tuple[float, float]]]] = {}
-    for i, (zone, k, state) in enumerate(tags):
+    checks = tqdm(tags, "checking seed probes", unit="probe", disable=not progress, leave=False)
+    for i, (zone, k, state) in enumerate(checks):
         ok = bool(np.all(np.isfinite(out[i])))
         if ok:
             motion = rows_to_motion(ck, out[i], seed_rows[i, -1])
@@ -249,6 +278,7 @@ def with_vetted_seeds(
     clips: Sequence[Clip],
     seconds: float,
     candidates: Mapping[str, SeedSet] | None = None,
+    progress: bool = False,
 ) -> tuple[Checkpoint, Vetting]:
     """``checkpoint`` with the windows of ``candidates`` (default its own seeds) it walks on
     from, tried for ``seconds`` (a run's ``[data] vet_seconds``) against the recorded ``clips``
@@ -256,7 +286,7 @@ def with_vetted_seeds(
     seconds = float(seconds)
     names = checkpoint.meta.train_clips or [c.name for c in clips]
     reference = recorded_reference(clips, names) if seconds > 0 else None
-    vetting = vet_seeds(checkpoint, reference, candidates, seconds)
+    vetting = vet_seeds(checkpoint, reference, candidates, seconds, progress=progress)
     meta = dataclasses.replace(checkpoint.meta, seed_vetting=vetting.summary())
     return dataclasses.replace(checkpoint, seeds=vetting.seeds, meta=meta), vetting
 

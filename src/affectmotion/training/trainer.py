@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from affectmotion.atomic import atomic_write_text
+from affectmotion.atomic import append_text, atomic_write_text
 from affectmotion.errors import ConfigError
 from affectmotion.model.backend import Array
 from affectmotion.model.checkpoint import Checkpoint, TrainState, save_checkpoint
@@ -245,9 +245,7 @@ class Trainer:
     def _log(self, entry: dict) -> None:
         if self.log_path is None:
             return
-        self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        with self.log_path.open("a", encoding="utf-8") as f:
-            f.write(json.dumps(entry, allow_nan=True) + "\n")
+        append_text(self.log_path, json.dumps(entry, allow_nan=True) + "\n")
 
     def _rewrite_log(self) -> None:
         if self.log_path is not None:

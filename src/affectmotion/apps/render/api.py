@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,8 @@ from affectmotion.apps.render.grid import (
 from affectmotion.apps.render.labels import LabelsLike, read_frame_labels, slice_labels
 from affectmotion.apps.render.strip import render_strip
 from affectmotion.apps.render.video import (
+    MAX_SIDE,
+    check_fps,
     default_fps,
     frame_indices,
     output_kind,
@@ -36,20 +39,46 @@ from affectmotion.apps.render.video import (
 from affectmotion.errors import ConfigError, MocapFormatError
 
 
-def load_render_clip(path: str | Path, title: str | None = None) -> RenderClip:
+def load_render_clip(
+    path: str | Path,
+    title: str | None = None,
+    skeleton: str | Path | None = None,
+    csv_fps: float | None = None,
+) -> RenderClip:
     """Read a ``.bvh`` (or a MoDa-style position ``.csv``) as a :class:`RenderClip`.
 
     Units and up axis are guessed (see :meth:`RenderClip.from_motion`); the title defaults to the
-    file's stem.
+    file's stem. A position CSV's ``skeleton`` (``.skel``) and ``csv_fps`` default to its
+    sidecar's, else the ``.skel`` beside it and 120 fps
+    (:func:`~affectmotion.mocap.files.read_motion`); ``csv_fps`` is only used for a CSV whose
+    sidecar states no rate.
     """
     from affectmotion.mocap.files import read_motion
 
     path = Path(path)
-    motion = read_motion(path)
+    motion = read_motion(path, skeleton, csv_fps)
     try:
         return RenderClip.from_motion(motion, title=path.stem if title is None else title)
     except ConfigError as exc:
         raise MocapFormatError(path, str(exc)) from None
+
+
+#: Most poses one frame strip may draw (its width grows with them).
+MAX_STRIP_POSES = 1000
+
+
+def check_strip(clips: Sequence[RenderClip], every: int) -> None:
+    """ConfigError when a clip's frame strip would draw more than :data:`MAX_STRIP_POSES`."""
+    if every < 1:
+        raise ConfigError(f"--every must be a positive number of frames, got {every}")
+    for c in clips:
+        poses = math.ceil(c.n_frames / every)
+        if poses > MAX_STRIP_POSES:
+            raise ConfigError(
+                f"clip {c.title!r}: a strip of {c.n_frames} frames with --every {every} draws "
+                f"{poses} poses, more than {MAX_STRIP_POSES}: use a larger --every or fewer "
+                "--frames"
+            )
 
 
 def render_clips(
@@ -82,8 +111,11 @@ def render_clips(
         raise ConfigError(f"{out}: no clips to render")
     if labels is not None and len(labels) != len(clips):
         raise ConfigError(f"{len(labels)} label sets for {len(clips)} clips")
+    if fps is not None:
+        fps = check_fps(fps)  # refused for a .png too, where it does not apply
     rows, cols = parse_grid(grid, len(clips), stacked=kind == "png")
     if kind == "png":
+        check_strip(clips, every)
         height = 260 if size is None else parse_size(size)[1]
         img = strip_grid(
             clips,
@@ -97,7 +129,13 @@ def render_clips(
         return write_png(out, img)
 
     cell = default_cell_size(len(clips)) if size is None else parse_size(size)
-    out_fps = min(default_fps(c.fps) for c in clips) if fps is None else float(fps)
+    if cols * cell[0] > MAX_SIDE or rows * cell[1] > MAX_SIDE:
+        raise ConfigError(
+            f"{out}: a {rows}x{cols} grid of {cell[0]}x{cell[1]} panels makes frames of "
+            f"{cols * cell[0]}x{rows * cell[1]} pixels, more than {MAX_SIDE} a side: "
+            "use a smaller --size or --grid"
+        )
+    out_fps = min(default_fps(c.fps) for c in clips) if fps is None else fps
     indices = [frame_indices(c.n_frames, c.fps, out_fps) for c in clips]
     renderers = [
         FrameRenderer(
@@ -163,6 +201,8 @@ def render_files(
     view: str = "three-quarter",
     ground: bool = True,
     progress: bool = True,
+    skeleton: str | Path | None = None,
+    csv_fps: float | None = None,
 ) -> Rendered:
     """Render BVH or position CSV files to ``out``, the suffix picking the output: one file as
     a frame strip (``.png``) or a follow-camera video (``.gif``/``.mp4``), several side by side
@@ -171,7 +211,8 @@ def render_files(
     ``titles`` has one title per file (None: the file's stem, "": no title); ``labels`` one
     entry per file for frame strips: per-frame values, or a ``.npy``/``.csv`` file of them
     (:func:`~affectmotion.apps.render.labels.read_frame_labels`); ``start``/``frames`` select a
-    frame range of every file.
+    frame range of every file; ``skeleton`` and ``csv_fps`` are the bone graph and frame rate
+    of position CSVs without a sidecar (:func:`load_render_clip`).
     """
     out = Path(out)
     kind = output_kind(out)  # a bad suffix is refused before anything is read
@@ -183,10 +224,14 @@ def render_files(
         raise ConfigError("--labels is written under frame strips: use a .png output")
     if every < 1:
         raise ConfigError(f"--every must be a positive number of frames, got {every}")
+    if fps is not None:
+        fps = check_fps(fps)  # refused for a .png too, where it does not apply
+    if csv_fps is not None:
+        csv_fps = check_fps(csv_fps, "the frame rate of position CSVs (--fps)")
     clips: list[RenderClip] = []
     clip_labels: list[LabelsLike] = []
     for k, path in enumerate(paths):
-        clip = load_render_clip(path, None if titles is None else titles[k])
+        clip = load_render_clip(path, None if titles is None else titles[k], skeleton, csv_fps)
         lab = None if labels is None else labels[k]
         if isinstance(lab, str | Path):
             lab = read_frame_labels(lab, clip.n_frames)
@@ -195,6 +240,8 @@ def render_files(
             lab = slice_labels(lab, start, start + clip.n_frames)
         clips.append(clip)
         clip_labels.append(lab)
+    if kind == "png":
+        check_strip(clips, every)
     if len(clips) == 1 and kind == "png" and grid is None:
         height = 300 if size is None else parse_size(size)[1]
         render_strip(clips[0], out, every=every, labels=clip_labels[0], label=label, height=height)

@@ -307,8 +307,10 @@ def analyse_figure(clip: RenderClip) -> Figure:
             continue
         if float(length.max() - length.min()) > max(0.3 * med, 0.1):
             continue
-        if parents[par] < 0 and med > 0.4 and np.ptp(world[:, par], axis=0).max() < 1e-9:
-            continue  # a static helper root far from its child (Bandai's joint_Root)
+        helper = np.ptp(world[:, par], axis=0).max() < 1e-9 or np.sum(parents == par) == 1
+        if parents[par] < 0 and med > 0.4 and helper:
+            continue  # a helper root far from its only child (Bandai's joint_Root: static in
+            # the recordings, on the ground under the hips in the standard BVH layout)
         bones.append((par, child))
         lengths.append(med)
     if not bones:

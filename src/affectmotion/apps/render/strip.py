@@ -42,6 +42,10 @@ class StripLayout:
     text_top: float  # first row of the per-sample captions
 
 
+#: Most pixels a frame strip may have (its width follows the path the figure walks).
+MAX_STRIP_PIXELS = 100_000_000
+
+
 def sample_frames(n_frames: int, every: int, start: int = 0) -> np.ndarray:
     """Frames ``start, start + every, ...`` below ``n_frames``."""
     if every < 1:
@@ -156,6 +160,12 @@ def strip_layout(
     text_top = top + fig_h + margin * 0.5
     width = int(np.ceil((x_max - x_min) * scale + 2 * margin + lw))
     total_h = int(np.ceil(text_top))
+    if width * total_h > MAX_STRIP_PIXELS:  # e.g. a root that jumps kilometres in one frame
+        raise ConfigError(
+            f"clip {clip.title!r}: its frame strip would be {width}x{total_h} pixels, more than "
+            f"{MAX_STRIP_PIXELS:,}: the figure travels too far for a strip (check the file's "
+            "root positions, or render fewer --frames)"
+        )
 
     def to_px(vv: np.ndarray) -> np.ndarray:
         px = margin + lw / 2 + (vv[..., 0] - x_min) * scale

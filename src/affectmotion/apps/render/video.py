@@ -7,17 +7,17 @@ video in memory except the GIF writer (which keeps palette images, one byte per 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
-import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from affectmotion.atomic import atomic_write
-from affectmotion.errors import ConfigError
+from affectmotion.atomic import atomic_path, atomic_write, output_error
+from affectmotion.errors import ConfigError, OutputError
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 IMAGE_SUFFIXES = (".png",)
@@ -26,6 +26,14 @@ OUTPUT_SUFFIXES = VIDEO_SUFFIXES + IMAGE_SUFFIXES
 #: Output frame rate when a clip's own rate is higher than a GIF/MP4 should play (MoDa: 120).
 DEFAULT_MAX_FPS = 60.0
 DEFAULT_FALLBACK_FPS = 30.0
+#: Output frame rates allowed: more than a screen shows would only multiply the frames drawn.
+MAX_FPS = 240.0
+#: Most pixels a video frame may have a side (a grid of panels included).
+MAX_SIDE = 8192
+#: Most frames one video may have (an hour at 30 fps).
+MAX_VIDEO_FRAMES = 108_000
+#: Most memory the GIF writer may hold: its frames at one byte per pixel.
+MAX_GIF_BYTES = 2 * 1024**3
 
 #: Draws output frame ``k``.
 FrameFn = Callable[[int], Image.Image]
@@ -47,12 +55,36 @@ def default_fps(clip_fps: float) -> float:
     return clip_fps if clip_fps <= DEFAULT_MAX_FPS + 1e-6 else DEFAULT_FALLBACK_FPS
 
 
+def check_fps(fps: float, what: str = "--fps") -> float:
+    """``fps`` as a float if it is a frame rate in (0, :data:`MAX_FPS`]; ConfigError otherwise."""
+    try:
+        value = float(fps)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what} must be a number of frames per second, got {fps!r}") from None
+    if not (np.isfinite(value) and 0 < value <= MAX_FPS):
+        raise ConfigError(f"{what} must be in (0, {MAX_FPS:g}] frames per second, got {fps}")
+    return value
+
+
+def check_video_frames(n_out: int, what: str = "the video") -> None:
+    """ConfigError if a video would have more than :data:`MAX_VIDEO_FRAMES` frames."""
+    if n_out > MAX_VIDEO_FRAMES:
+        raise ConfigError(
+            f"{what} would have {n_out} frames, more than the {MAX_VIDEO_FRAMES} allowed "
+            "(an hour at 30 fps): render fewer --frames or a lower --fps"
+        )
+
+
 def frame_indices(n_frames: int, clip_fps: float, out_fps: float) -> np.ndarray:
-    """Source frame for each output frame so the clip plays in real time at ``out_fps``."""
-    if not (np.isfinite(out_fps) and out_fps > 0):
-        raise ConfigError(f"fps must be positive, got {out_fps}")
+    """Source frame for each output frame so the clip plays in real time at ``out_fps``
+    (ConfigError for a rate outside (0, 240] or more than :data:`MAX_VIDEO_FRAMES` frames)."""
+    out_fps = check_fps(out_fps)
+    if not (np.isfinite(clip_fps) and clip_fps > 0):
+        raise ConfigError(f"the clip's frame rate must be positive, got {clip_fps}")
     duration = n_frames / clip_fps
-    n_out = max(1, int(np.floor(duration * out_fps + 1e-6)))
+    n_float = np.floor(duration * out_fps + 1e-6)
+    check_video_frames(int(min(n_float, 2**62)))
+    n_out = max(1, int(n_float))
     idx = np.floor(np.arange(n_out) * (clip_fps / out_fps) + 1e-6).astype(np.int64)
     return np.minimum(idx, n_frames - 1)
 
@@ -63,22 +95,6 @@ def _readable(path: Path) -> None:
     os.umask(umask)
     with contextlib.suppress(OSError):
         os.chmod(path, 0o666 & ~umask)
-
-
-@contextlib.contextmanager
-def _temp_path(out: Path) -> Iterator[Path]:
-    """A temporary file next to ``out`` with the same suffix, renamed over ``out`` on success."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        _readable(Path(tmp))
-        os.replace(tmp, out)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def write_video(
@@ -97,6 +113,8 @@ def write_video(
         raise ConfigError(f"{out}: a video needs a .gif or .mp4 name")
     if n_frames < 1:
         raise ConfigError(f"{out}: nothing to render (0 frames)")
+    check_video_frames(n_frames, str(out))
+    fps = check_fps(fps)
     bar = tqdm(total=n_frames, desc=f"{desc} {out.name}", unit="frame", disable=not progress)
     try:
         if kind == "mp4":
@@ -114,7 +132,7 @@ def _write_mp4(out: Path, frame: FrameFn, n_frames: int, fps: float, bar: tqdm) 
     first = frame(0)
     w, h = first.size
     assert not (w % 2 or h % 2), f"{out}: MP4 frames need even width and height, got {w}x{h}"
-    with _temp_path(out) as tmp:
+    with atomic_path(out) as tmp:
         writer = imageio.get_writer(
             str(tmp),
             format="FFMPEG",
@@ -124,24 +142,45 @@ def _write_mp4(out: Path, frame: FrameFn, n_frames: int, fps: float, bar: tqdm) 
             quality=7,
             pixelformat="yuv420p",
             macro_block_size=2,
-            ffmpeg_log_level="error",
+            ffmpeg_log_level="quiet",  # a failure is reported below, in one line
             output_params=["-preset", "veryfast"],
         )
         try:
-            writer.append_data(np.asarray(first))
-            bar.update(1)
-            for k in range(1, n_frames):
-                writer.append_data(np.asarray(frame(k)))
+            try:
+                writer.append_data(np.asarray(first))
                 bar.update(1)
-        finally:
-            writer.close()
+                for k in range(1, n_frames):
+                    writer.append_data(np.asarray(frame(k)))
+                    bar.update(1)
+            finally:
+                writer.close()
+        except (OSError, RuntimeError) as exc:
+            raise _ffmpeg_failed(out, tmp, exc) from None
+
+
+def _ffmpeg_failed(out: Path, tmp: Path, exc: Exception) -> OutputError:
+    """ffmpeg stopped writing ``tmp`` (a broken pipe to it, or its error): the reason in one
+    line, "no space left" when the folder's device is full."""
+    with contextlib.suppress(OSError):
+        st = os.statvfs(tmp.parent)
+        if st.f_bavail * st.f_frsize < 1024**2:
+            return output_error(out, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)))
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return OutputError(f"{out}: ffmpeg could not write the video ({first})")
 
 
 def _write_gif(out: Path, frame: FrameFn, n_frames: int, fps: float, bar: tqdm) -> None:
     # One palette for the whole GIF, built from the first, middle and last frames, so colours
     # do not flicker and each frame is mapped without re-quantising.
-    sample = [frame(k) for k in sorted({0, n_frames // 2, n_frames - 1})]
-    w, h = sample[0].size
+    first = frame(0)
+    w, h = first.size
+    if n_frames * w * h > MAX_GIF_BYTES:
+        raise ConfigError(
+            f"{out}: a GIF of {n_frames} frames of {w}x{h} needs "
+            f"{n_frames * w * h / 1024**3:.1f} GiB (at most {MAX_GIF_BYTES / 1024**3:g} GiB): "
+            "render fewer --frames, a lower --fps or a smaller --size, or write .mp4"
+        )
+    sample = [first] + [frame(k) for k in sorted({n_frames // 2, n_frames - 1} - {0})]
     mosaic = Image.new("RGB", (w, h * len(sample)))
     for k, im in enumerate(sample):
         mosaic.paste(im, (0, k * h))

@@ -3,6 +3,14 @@
 Video names (``clip_XXXX.mp4``) are drawn at random, so neither the name nor the order of the
 files tells a participant (or anyone looking at the served URLs) which clips are generated.
 Videos are rendered without a title: the original file name never reaches the video.
+
+The study compares recorded with generated motion, so every clip's source kind must be known;
+it is never guessed from a name or a mark inside the file (marks do not survive copying,
+converting or re-exporting a file). In this order: the label CSV's ``source_kind`` column;
+the group the clip was given in (``study prepare --recorded DIR`` / ``--generated DIR``:
+:func:`with_kinds`); ``default_kind`` (``--kind``) for the rest; a clip inside the shared data
+root (:func:`affectmotion.paths.find_data_root`) is a recording. A clip still unknown is
+refused before anything is rendered.
 """
 
 from __future__ import annotations
@@ -27,7 +35,9 @@ from affectmotion.apps.study.manifest import (
     manifest_path,
     save_manifest,
 )
+from affectmotion.atomic import ensure_dir
 from affectmotion.errors import ConfigError, DataNotFoundError
+from affectmotion.paths import find_data_root
 
 CLIP_SUFFIXES = (".bvh", ".csv")
 LIST_SUFFIXES = (".txt", ".lst", ".list")
@@ -95,7 +105,10 @@ def study_clip_paths(
     (read from that CSV) lists."""
     if not specs:
         if not labels:
-            raise ConfigError("give --clips DIR_OR_LIST (or a --labels CSV listing the clips)")
+            raise ConfigError(
+                "give --recorded / --generated / --clips DIR_OR_LIST (or a --labels CSV "
+                "listing the clips)"
+            )
         return sorted(labels)
     return collect_clip_paths(specs, exclude=[label_csv] if label_csv else [])
 
@@ -128,13 +141,67 @@ def render_neutral(
     clip = dataclasses.replace(clip, title="")
     if max_seconds is not None:
         clip = clip.slice(0, max(1, round(max_seconds * clip.fps)))
-    return render_clips([clip], out, fps=fps, progress=progress)
+    try:
+        return render_clips([clip], out, fps=fps, progress=progress)
+    except ConfigError as exc:  # a clip it cannot draw: say which file
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+HOW_TO_GIVE_KIND = (
+    "say whether it is recorded or generated: list it under --recorded or --generated, give "
+    "--kind for all --clips, or a source_kind column in the --labels CSV"
+)
+
+
+def with_kinds(
+    labels: dict[Path, ClipLabel] | None, paths: Sequence[Path], kind: str, where: str
+) -> dict[Path, ClipLabel]:
+    """``labels`` with the source kind of each of ``paths`` set to ``kind`` (a clip given in
+    the ``where`` group, e.g. ``--generated``); a label CSV row that says otherwise is an
+    error."""
+    out = dict(labels or {})
+    for path in paths:
+        key = path.resolve()
+        row = out.get(key) or ClipLabel(None, None)
+        if row.source_kind not in (None, kind):
+            raise ConfigError(
+                f"{path}: given under {where}, but its source kind is already "
+                f"{row.source_kind} (label CSV or the other group)"
+            )
+        out[key] = dataclasses.replace(row, source_kind=kind)
+    return out
+
+
+def recordings_root() -> Path | None:
+    """The shared data root, whose clips are all recordings; None when there is none."""
+    try:
+        return find_data_root()
+    except DataNotFoundError:
+        return None
+
+
+def kind_of(
+    path: Path,
+    labels: dict[Path, ClipLabel] | None,
+    default_kind: str | None,
+    recordings: Path | None,
+) -> str | None:
+    """The source kind of one clip (module docstring), or None when nothing says it."""
+    row = (labels or {}).get(path.resolve())
+    if row is not None and row.source_kind:
+        return row.source_kind
+    if default_kind is not None:
+        return default_kind
+    if recordings is not None and path.resolve().is_relative_to(recordings):
+        return "recorded"
+    return None
 
 
 def label_for(
-    path: Path, labels: dict[Path, ClipLabel] | None, default_kind: str
-) -> tuple[float | None, float | None, str, dict[str, str]]:
-    """(valence, arousal, source kind, extra labels) for one clip: CSV row first, then name."""
+    path: Path, labels: dict[Path, ClipLabel] | None, default_kind: str | None
+) -> tuple[float | None, float | None, str | None, dict[str, str]]:
+    """(valence, arousal, source kind, extra labels) for one clip: CSV row first, then name;
+    the kind is None when neither the row nor ``default_kind`` gives it."""
     row = (labels or {}).get(path.resolve())
     valence = arousal = None
     kind = default_kind
@@ -157,7 +224,7 @@ def prepare_study(
     *,
     rng: np.random.Generator,
     labels: dict[Path, ClipLabel] | str | Path | None = None,
-    default_kind: str = "recorded",
+    default_kind: str | None = None,
     video_format: str = "mp4",
     fps: float | None = None,
     max_seconds: float | None = None,
@@ -168,13 +235,15 @@ def prepare_study(
     """Render ``clips`` into ``out_dir/media`` under neutral ids; write ``out_dir/manifest.json``.
 
     ``labels`` is a label CSV path or an already read mapping; clips it does not list take
-    their label from their file name. ``max_seconds`` cuts every clip to the same length
-    (a length difference between recorded and generated clips would be a cue). ``render``
-    replaces :func:`render_neutral` (same keyword arguments). Refuses an existing study
-    unless ``force``.
+    their label from their file name. Every clip's source kind must be known (module
+    docstring): ``labels``' ``source_kind``, else ``default_kind``, else recorded for a clip
+    inside the data root; any other clip is refused, before anything is rendered.
+    ``max_seconds`` cuts every clip to the same length (a length difference between recorded
+    and generated clips would be a cue). ``render`` replaces :func:`render_neutral` (same
+    keyword arguments). Refuses an existing study unless ``force``.
     """
     out_dir = Path(out_dir)
-    if default_kind not in SOURCE_KINDS:
+    if default_kind is not None and default_kind not in SOURCE_KINDS:
         raise ConfigError(f"source kind {default_kind!r} is not one of {', '.join(SOURCE_KINDS)}")
     video_format = video_format.lower().lstrip(".")
     if video_format not in ("mp4", "gif"):
@@ -190,17 +259,27 @@ def prepare_study(
         raise DataNotFoundError("no clips to prepare")
     if max_seconds is not None and not (math.isfinite(max_seconds) and max_seconds > 0):
         raise ConfigError(f"--max-seconds must be positive, got {max_seconds}")
+    recordings = recordings_root()
+    kinds = [kind_of(p, labels, default_kind, recordings) for p in paths]
+    unknown = [str(p) for p, k in zip(paths, kinds, strict=True) if k is None]
+    if unknown:
+        raise ConfigError(
+            f"{len(unknown)} clip(s) of unknown source kind ({', '.join(unknown[:3])}"
+            + (" ..." if len(unknown) > 3 else "")
+            + f"); {HOW_TO_GIVE_KIND}"
+        )
     render = render or render_neutral
     ids = neutral_ids(len(paths), rng)
     media = out_dir / MEDIA_DIR
-    media.mkdir(parents=True, exist_ok=True)
+    ensure_dir(media)
     entries: list[StudyClip] = []
     unlabelled: list[str] = []
     bar = tqdm(
         list(zip(ids, paths, strict=True)), desc="rendering", unit="clip", disable=not progress
     )
-    for clip_id, path in bar:
-        valence, arousal, kind, extra = label_for(path, labels, default_kind)
+    for (clip_id, path), kind in zip(bar, kinds, strict=True):
+        assert kind is not None
+        valence, arousal, _, extra = label_for(path, labels, default_kind)
         if valence is None or arousal is None:
             unlabelled.append(str(path))
         video = f"{clip_id}.{video_format}"

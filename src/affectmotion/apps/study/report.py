@@ -20,7 +20,7 @@ from affectmotion.apps.study.labels import write_label_csv
 from affectmotion.apps.study.manifest import SOURCE_KINDS, StudyManifest
 from affectmotion.apps.study.stats import DIMENSIONS, analyze
 from affectmotion.apps.study.storage import RatingRecord
-from affectmotion.atomic import atomic_write_bytes, atomic_write_text
+from affectmotion.atomic import atomic_write_bytes, atomic_write_text, ensure_dir
 from affectmotion.errors import ConfigError
 
 EXPORT_COLUMNS = [
@@ -241,7 +241,7 @@ def write_analysis(
 ) -> dict[str, Path]:
     """Write analysis.json, fig_levels.png, per_clip.csv and report.html into ``out_dir``."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    ensure_dir(out_dir)
     analysis = analyze(manifest, ratings)
     png = figure_png(analysis)
     paths = {

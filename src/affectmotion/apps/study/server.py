@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import hmac
 import json
-import math
 import re
 import secrets
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,7 +30,7 @@ from affectmotion.apps.http import error, in_thread
 from affectmotion.apps.study.manifest import MEDIA_DIR, StudyManifest, load_manifest
 from affectmotion.apps.study.report import ratings_csv
 from affectmotion.apps.study.stats import analyze
-from affectmotion.apps.study.storage import Progress, RatingRejected, StudyStore
+from affectmotion.apps.study.storage import Progress, RatingRejected, StudyStore, grid_value
 from affectmotion.errors import ConfigError
 
 STATIC_DIR = Path(__file__).with_name("static")
@@ -42,6 +42,8 @@ MEDIA_TYPES = {".mp4": "video/mp4", ".gif": "image/gif"}
 COOKIE = "am_study"
 TOKEN_RE = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
 MAX_BODY = 4096
+#: New participant sessions one remote address may open per minute (in bursts of as many).
+SESSIONS_PER_MINUTE = 60
 RATING_KEYS = {"clip_id", "valence", "arousal", "plays", "response_ms"}
 STATUS_OF = {
     "unknown_participant": 403,
@@ -67,6 +69,7 @@ class Settings:
     admin_token: str | None
     rng: np.random.Generator  # draws each participant's clip order
     media: dict[str, Path]  # video file name -> its path; nothing else is served as media
+    sessions: http.RateLimiter | None  # new sessions per remote address; None: no limit
 
 
 STORE = web.AppKey("store", StudyStore)
@@ -155,6 +158,15 @@ async def create_session(request: web.Request) -> web.StreamResponse:
     token = participant_token(request)
     progress = await in_thread(store.progress, token) if token else None
     if progress is None:
+        limiter = request.app[SETTINGS].sessions
+        wait = limiter.wait(request.remote or "", time.monotonic()) if limiter else 0.0
+        if wait > 0:
+            per_minute = round(limiter.rate * 60)
+            return http.too_many(
+                f"too many new sessions from this address (at most {per_minute} a minute); "
+                f"try again in {wait:.0f} s",
+                wait,
+            )
         rng = request.app[SETTINGS].rng
         order = [manifest.clips[i].clip_id for i in rng.permutation(len(manifest.clips))]
         user_agent = request.headers.get("User-Agent")
@@ -201,12 +213,10 @@ async def post_rating(request: web.Request) -> web.StreamResponse:
         return error(400, "bad_field", "clip_id must be a string")
     values = {}
     for key in ("valence", "arousal"):
-        v = data.get(key)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            return error(400, "bad_value", f"{key} must be a finite number")
-        if not -1.0 <= v <= 1.0:
-            return error(400, "outside_grid", f"{key} {v} is outside the grid [-1, 1]")
-        values[key] = float(v)
+        try:  # types first: a 500-digit integer or an object is a 400, never a 500
+            values[key] = grid_value(key, data.get(key))
+        except RatingRejected as exc:
+            return error(STATUS_OF[exc.code], exc.code, exc.message)
     plays = _opt_int(data, "plays", 100000)
     response_ms = _opt_int(data, "response_ms", 7 * 86400 * 1000)
     for v in (plays, response_ms):
@@ -256,9 +266,20 @@ def create_app(
     admin_token: str | None = None,
     rng: np.random.Generator | None = None,
     max_body: int = MAX_BODY,
+    sessions_per_minute: int = SESSIONS_PER_MINUTE,
 ) -> web.Application:
-    """The questionnaire app for ``study_dir``; the database defaults to ``study.sqlite`` there."""
+    """The questionnaire app for ``study_dir``; the database defaults to ``study.sqlite`` there.
+    One remote address may open ``sessions_per_minute`` new participant sessions a minute (0:
+    no limit); more get a 429 answer with ``Retry-After``. Behind a reverse proxy every
+    participant has the proxy's address: raise the limit there (or set it to 0)."""
     study_dir = Path(study_dir)
+    if isinstance(sessions_per_minute, bool) or not (
+        isinstance(sessions_per_minute, int) and sessions_per_minute >= 0
+    ):
+        raise ConfigError(
+            f"--sessions-per-minute must be a whole number >= 0 (0: no limit), "
+            f"got {sessions_per_minute!r}"
+        )
     manifest = load_manifest(study_dir)
     if not manifest.clips:
         raise ConfigError(f"{study_dir}: the study has no clips")
@@ -280,6 +301,7 @@ def create_app(
         admin_token=admin_token,
         rng=rng if rng is not None else np.random.default_rng(),
         media={c.video: (study_dir / MEDIA_DIR / c.video).resolve() for c in manifest.clips},
+        sessions=http.RateLimiter(sessions_per_minute) if sessions_per_minute else None,
     )
     app.router.add_get("/media/{name}", media_file)
     app.router.add_post("/api/session", create_session)
@@ -304,12 +326,19 @@ def run_server(
     port: int = 8765,
     admin_token: str | None = None,
     seed: int | None = None,
+    sessions_per_minute: int = SESSIONS_PER_MINUTE,
 ) -> None:
     """Serve the questionnaire until interrupted (Ctrl-C, or SIGTERM from a service manager:
     both stop it cleanly, the database closed); port 0 picks a free port, printed at start."""
     if admin_token == "random":
         admin_token = secrets.token_urlsafe(18)
-    app = create_app(study_dir, db_path, admin_token=admin_token, rng=np.random.default_rng(seed))
+    app = create_app(
+        study_dir,
+        db_path,
+        admin_token=admin_token,
+        rng=np.random.default_rng(seed),
+        sessions_per_minute=sessions_per_minute,
+    )
 
     def ready(url: str) -> None:
         print(f"serving study ({len(app[MANIFEST].clips)} clips) on {url}", flush=True)

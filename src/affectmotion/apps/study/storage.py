@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from affectmotion.atomic import ensure_dir
 from affectmotion.errors import ConfigError, DataNotFoundError
 
 SCHEMA_VERSION = 1
@@ -99,6 +100,21 @@ def participant_label(number: int) -> str:
     return f"P{number:04d}"
 
 
+def grid_value(name: str, value: object) -> float:
+    """``value`` as a rating on the grid, or :class:`RatingRejected`: numbers only (not bools,
+    strings or objects), finite, in ``[-1, 1]``. Types are checked first and integers compared
+    exactly, so a 500-digit integer is refused like 2 (no ``OverflowError`` in a float)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RatingRejected("bad_value", f"{name} must be a finite number in [-1, 1]")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise RatingRejected("bad_value", f"{name} must be a finite number in [-1, 1]")
+    if not -1 <= value <= 1:
+        huge = isinstance(value, int) and abs(value) > 10**12
+        shown = "(an integer of more than 12 digits)" if huge else f"{value:g}"
+        raise RatingRejected("outside_grid", f"{name} {shown} is outside the grid [-1, 1]")
+    return float(value)
+
+
 def hash_token(token: str) -> str:
     return hashlib.sha256(token.encode("utf-8")).hexdigest()
 
@@ -118,7 +134,7 @@ class StudyStore:
         self.path = Path(path)
         self.clip_ids = frozenset(clip_ids)
         self._lock = threading.Lock()
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        ensure_dir(self.path.parent)
         try:
             self._db = sqlite3.connect(
                 self.path, isolation_level=None, check_same_thread=False, timeout=10.0
@@ -208,11 +224,8 @@ class StudyStore:
         response_ms: int | None = None,
     ) -> Progress:
         """Store one rating for the participant's next clip; raise :class:`RatingRejected`."""
-        for name, value in (("valence", valence), ("arousal", arousal)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise RatingRejected("bad_value", f"{name} must be a finite number")
-            if not -1.0 <= value <= 1.0:
-                raise RatingRejected("outside_grid", f"{name} {value} is outside the grid [-1, 1]")
+        valence = grid_value("valence", valence)
+        arousal = grid_value("arousal", arousal)
         if clip_id not in self.clip_ids:
             raise RatingRejected("unknown_clip", f"unknown clip id {clip_id!r}")
         with self._lock:

@@ -8,8 +8,13 @@ one :class:`~affectmotion.apps.web.session.Hub` steps all of them once per tick.
 
 Nothing a client sends can take the server down: malformed messages get an ``error`` reply,
 binary messages too, a message above the hard size limit closes only that connection, and a
-client that reads too slowly loses frames (the newest are kept), never stalls the others. The
-page routes, JSON errors, security headers and the serving loop are :mod:`affectmotion.apps.http`'s.
+client that reads too slowly loses frames (the newest are kept), never stalls the others.
+Each connection has its own message budget (:class:`ClientBudget`): above
+:data:`MESSAGES_PER_SECOND` its messages are dropped unread and its socket is read no faster
+than that (the flood waits in the client's own buffers), so a flooding client cannot take
+frames from the others; one that keeps flooding, or sends too many malformed messages, is
+closed (1008, with the reason). The page routes, JSON errors, security headers and the
+serving loop are :mod:`affectmotion.apps.http`'s.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import unquote
 
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
 
 from affectmotion.apps import http
 from affectmotion.apps.http import error, in_thread
@@ -42,8 +47,21 @@ MAX_UPLOAD = 64 * 1024 * 1024
 #: WebSocket messages above this close the connection (aiohttp's own check); messages between
 #: protocol.MAX_MESSAGE_BYTES and this get an error reply.
 WS_HARD_LIMIT = 1024 * 1024
-#: Error replies per second a client may provoke before further ones are dropped silently.
-ERROR_REPLIES_PER_SECOND = 20
+#: Messages a second one client may send (the page sends at most ~30 affect messages a second
+#: and a ping now and then), in bursts of up to MESSAGE_BURST; more are dropped unread.
+MESSAGES_PER_SECOND = 60
+MESSAGE_BURST = 120
+#: A client whose messages are still being dropped after this many seconds is closed. Not
+#: sooner: a throttled flood waits in the client's buffers at no cost, while each reconnection
+#: of a closed flooder makes the server parse a fresh buffer's worth of messages.
+FLOOD_SECONDS = 5.0
+#: Malformed messages a client may send, each answered with an error; past that they are
+#: dropped silently, and FLOOD_SECONDS later the client is closed. The allowance grows back by
+#: one a second.
+MALFORMED_BURST = 30
+MALFORMED_PER_SECOND = 1.0
+#: How long a connection closed for its budget may take to answer the close.
+CLOSE_SECONDS = 0.5
 CONTENT_SECURITY_POLICY = (
     "default-src 'self'; connect-src 'self'; img-src 'self' data:; frame-ancestors 'none'"
 )
@@ -87,19 +105,87 @@ def _parse_upload(body: bytes, name: str) -> dict[str, Any]:
     return upload_payload(motion, name)
 
 
-class _ErrorBudget:
-    """At most ``rate`` error replies per second per connection."""
+class ClientBudget:
+    """One connection's message budget: a token bucket of ``rate`` messages a second in
+    bursts of ``burst``, and one of ``malformed_burst`` malformed messages refilled at
+    ``malformed_rate`` a second. :meth:`take` says what to do with a message that arrived at
+    ``now``: ``"ok"`` handle it; ``"drop"`` drop it unread, then wait :meth:`wait_s` before
+    reading on; ``"close"`` close the connection (:attr:`reason` says why); :meth:`malformed`
+    the same for a message found malformed. A client still over its rate (or past its
+    malformed allowance) ``flood_seconds`` after it went over is closed: not at once, since a
+    throttled connection costs nothing while one closed comes back with fresh buffers."""
 
-    def __init__(self, rate: int) -> None:
-        self.rate = rate
-        self.window = 0.0
-        self.count = 0
+    def __init__(
+        self,
+        rate: float = MESSAGES_PER_SECOND,
+        burst: float = MESSAGE_BURST,
+        flood_seconds: float = FLOOD_SECONDS,
+        malformed_burst: float = MALFORMED_BURST,
+        malformed_rate: float = MALFORMED_PER_SECOND,
+    ) -> None:
+        self.rate, self.burst, self.flood_seconds = float(rate), float(burst), flood_seconds
+        self.malformed_rate, self.malformed_burst = float(malformed_rate), float(malformed_burst)
+        self.tokens, self.malformed_tokens = self.burst, self.malformed_burst
+        self.at: float | None = None
+        self.over_since: float | None = None  # when it went over its rate (None: it is not)
+        self.malformed_since: float | None = None  # when it spent its malformed allowance
+        self.dropped = 0
+        self.reason = ""
 
-    def allow(self, now: float) -> bool:
-        if now - self.window >= 1.0:
-            self.window, self.count = now, 0
-        self.count += 1
-        return self.count <= self.rate
+    def _refill(self, now: float) -> None:
+        dt = 0.0 if self.at is None else max(now - self.at, 0.0)
+        self.at = now
+        self.tokens = min(self.burst, self.tokens + dt * self.rate)
+        self.malformed_tokens = min(
+            self.malformed_burst, self.malformed_tokens + dt * self.malformed_rate
+        )
+
+    def take(self, now: float) -> str:
+        self._refill(now)
+        # it sent slower than its rate for a while (a tenth of its burst back, more than an
+        # overslept pause after a drop gives back): it is not flooding
+        if self.tokens >= max(self.burst / 10, 2.0):
+            self.over_since = None
+        if self.over_since is not None and now - self.over_since > self.flood_seconds:
+            self.reason = f"too many messages (at most {self.rate:g} a second)"
+            return "close"
+        if self.tokens >= 1.0 - 1e-9:  # (a wait of wait_s() gives back one, to rounding)
+            self.tokens = max(self.tokens - 1.0, 0.0)
+            return "ok"
+        if self.over_since is None:
+            self.over_since = now
+        self.dropped += 1
+        return "drop"
+
+    def wait_s(self) -> float:
+        """Seconds until the next message could be handled (how long to leave the socket)."""
+        return max(1.0 - self.tokens, 0.0) / self.rate
+
+    def malformed(self, now: float) -> str:
+        """Count a malformed message: ``"reply"`` answer it with an error; ``"drop"`` its
+        allowance is spent, drop it silently; ``"close"`` it has gone on sending malformed
+        messages ``flood_seconds`` past its allowance."""
+        self._refill(now)
+        if self.malformed_tokens >= 5.0:  # some of its allowance back: it is not flooding
+            self.malformed_since = None
+        if self.malformed_since is not None and now - self.malformed_since > self.flood_seconds:
+            self.reason = f"too many malformed messages (at most {self.malformed_burst:g})"
+            return "close"
+        if self.malformed_tokens >= 1.0:
+            self.malformed_tokens -= 1.0
+            return "reply"
+        if self.malformed_since is None:
+            self.malformed_since = now
+        return "drop"
+
+
+async def _refuse(ws: web.WebSocketResponse, reason: str) -> None:
+    """Close a connection that broke its budget (1008 and ``reason``), waiting at most
+    :data:`CLOSE_SECONDS` for the client's answer (a flooder may never read it)."""
+    with contextlib.suppress(Exception):
+        await asyncio.wait_for(
+            ws.close(code=WSCloseCode.POLICY_VIOLATION, message=reason.encode()), CLOSE_SECONDS
+        )
 
 
 async def _pump(ws: web.WebSocketResponse, session: Session) -> None:
@@ -159,22 +245,31 @@ async def websocket(request: web.Request) -> web.StreamResponse:
         await ws.close(code=1013, message=b"server full")
         return ws
     pump = asyncio.create_task(_pump(ws, session))
-    budget = _ErrorBudget(ERROR_REPLIES_PER_SECOND)
+    budget = ClientBudget()
     loop = asyncio.get_running_loop()
     try:
         session.outbox.put_text(json.dumps(hub.hello(session)))
         async for msg in ws:
-            reply: dict[str, Any] | None
-            if msg.type == WSMsgType.TEXT:
-                try:
-                    reply = handle_text(session, hub, msg.data)
-                except protocol.ProtocolError as exc:
-                    reply = exc.reply() if budget.allow(loop.time()) else None
-            elif msg.type == WSMsgType.BINARY:
-                exc = protocol.ProtocolError("binary", "this server accepts JSON text only")
-                reply = exc.reply() if budget.allow(loop.time()) else None
-            else:  # ERROR (e.g. too large), CLOSE...
+            if msg.type not in (WSMsgType.TEXT, WSMsgType.BINARY):
+                break  # ERROR (e.g. too large), CLOSE...
+            verdict = budget.take(loop.time())
+            if verdict == "drop":  # unread; and leave its socket alone meanwhile
+                await asyncio.sleep(budget.wait_s())
+                continue
+            if verdict == "close":
+                await _refuse(ws, budget.reason)
                 break
+            reply: dict[str, Any] | None
+            try:
+                if msg.type == WSMsgType.BINARY:
+                    raise protocol.ProtocolError("binary", "this server accepts JSON text only")
+                reply = handle_text(session, hub, msg.data)
+            except protocol.ProtocolError as exc:
+                verdict = budget.malformed(loop.time())
+                if verdict == "close":
+                    await _refuse(ws, budget.reason)
+                    break
+                reply = exc.reply() if verdict == "reply" else None
             if reply is not None:
                 session.outbox.put_text(json.dumps(reply))
     except (ConnectionResetError, ConnectionError, asyncio.CancelledError):
