@@ -129,8 +129,11 @@ def test_cli_export_analyze_and_ratings_as_labels(tmp_path, data_root, capsys) -
     )
     assert (tmp_path / "report" / "report.html").is_file()
     assert out.read_text().splitlines()[0] == "path,valence,arousal"
-    # The corpus loader reads the file (and the real BVH files it names).
-    loaded = load_corpus_manifest(out)
+    # The corpus loader reads the file (and the real BVH files it names, which lie outside its
+    # folder: a manifest refuses those unless allowed, as `train --allow-outside-paths` does).
+    with pytest.raises(ConfigError, match="allow-outside-paths"):
+        load_corpus_manifest(out)
+    loaded = load_corpus_manifest(out, allow_outside=True)
     assert len(loaded) == 3
     by_path = {c.clip_id: c.original_path for c in clips}
     for clip in loaded:

@@ -116,6 +116,10 @@ def _write_labels(
         out, manifest, ratings, kinds=_kinds(args.kinds), min_ratings=args.min_ratings
     )
     print(f"wrote perceived valence/arousal of {n} clips to {path}")
+    print(
+        "  (a manifest naming the clips where they lie: train on it with "
+        f"`affectmotion train --corpus {path} --allow-outside-paths`)"
+    )
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:

@@ -60,8 +60,9 @@ FLOOD_SECONDS = 5.0
 #: one a second.
 MALFORMED_BURST = 30
 MALFORMED_PER_SECOND = 1.0
-#: How long a connection closed for its budget may take to answer the close.
-CLOSE_SECONDS = 0.5
+#: How long a connection closed for its budget may take to answer the close (aiohttp reads on
+#: meanwhile, at full speed: a flooder never answers, so this is kept short).
+CLOSE_SECONDS = 0.05
 CONTENT_SECURITY_POLICY = (
     "default-src 'self'; connect-src 'self'; img-src 'self' data:; frame-ancestors 'none'"
 )
