@@ -1,5 +1,6 @@
 """Outputs that cannot be written, resource bombs and stale temporary files (issue 21, items 1,
-6 and 9): every case is one line on stderr, exit status 2, and nothing partial left behind.
+6 and 9): every case is one line on stderr, exit status 2, and nothing partial left behind (nor
+anything else of a failed run: earlier clips of --count, a log it began, an empty database).
 
 Unwritable outputs are real: a parent that is a file, a read-only tmpfs and a full tmpfs (mounted
 here, which needs root: skipped otherwise), and a file-size limit (``RLIMIT_FSIZE``, any user).
@@ -144,14 +145,7 @@ def full(tmp_path):
     """A 64 KiB tmpfs filled up by one file."""
     where = tmp_path / "full"
     _mount(where, "size=64k")
-    fd = os.open(where / "filler", os.O_WRONLY | os.O_CREAT)
-    try:
-        while True:
-            os.write(fd, b"\0" * 4096)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+    fill(where)
     yield where
     subprocess.run(["umount", "-l", str(where)], capture_output=True, timeout=20)
 
@@ -171,17 +165,114 @@ def test_a_full_disk(name, walk, manifest, full, capsys) -> None:
     assert [p.name for p in full.iterdir()] == ["filler"]
 
 
-def test_disk_full_during_training(manifest, tmp_path, capsys) -> None:
-    """Room for the start of the run but not for the checkpoint: one line, no temp file."""
+@pytest.mark.parametrize("name", ["m.npz", "run/m.npz"])
+def test_disk_full_during_training(name, manifest, tmp_path, capsys) -> None:
+    """Room for the start of the run (its log) but not for the checkpoint: one line, and no
+    temp file, nor the log this run began, nor the folder it made for them."""
     where = tmp_path / "small"
     _mount(where, "size=16k")
     try:
-        rc = main(train_args(manifest, where / "m.npz"))
+        rc = main(train_args(manifest, where / name))
         one_line_error(capsys, rc, "m.npz: cannot write: no space left on the device")
-        assert temps_under(where) == [] and not (where / "m.npz").exists()
-        assert '"epoch": 1' in (where / "m.log.jsonl").read_text()  # it did train first
+        assert list(where.iterdir()) == []
     finally:
         subprocess.run(["umount", "-l", str(where)], capture_output=True, timeout=20)
+
+
+def test_a_failed_resume_keeps_the_log_it_appended_to(manifest, tmp_path, capsys) -> None:
+    where = tmp_path / "small"
+    _mount(where, "size=512k")
+    try:
+        assert main(train_args(manifest, where / "m.npz")) == 0
+        log = (where / "m.log.jsonl").read_text()
+        assert '"epoch": 1' in log
+        fill(where)
+        resume = ["train", "--out", str(where / "m.npz"), "--resume", "--epochs", "2"]
+        one_line_error(capsys, main([*resume, "--allow-outside-paths", "--quiet"]), "no space")
+        assert (where / "m.log.jsonl").read_text() == log and temps_under(where) == []
+    finally:
+        subprocess.run(["umount", "-l", str(where)], capture_output=True, timeout=20)
+
+
+@pytest.fixture
+def room_for_one_clip(tmp_path):
+    """A 200 KiB tmpfs: room for one 200-frame clip (~140 KB), not two."""
+    where = tmp_path / "small"
+    _mount(where, "size=200k")
+    yield where
+    subprocess.run(["umount", "-l", str(where)], capture_output=True, timeout=20)
+
+
+GEN3 = ["generate", "--valence", "0", "--arousal", "0", "--frames", "200", "--count", "3"]
+
+
+def test_a_disk_full_at_a_later_clip_leaves_none_of_the_run(room_for_one_clip, capsys) -> None:
+    """--count 3 on a disk full at the second clip: the first is removed too; files that were
+    there before (one of the run's own names among them) stay as they were."""
+    where = room_for_one_clip
+    (where / "notes.txt").write_text("mine\n")
+    (where / "g_002.bvh").write_text("old\n")
+    rc = main([*GEN3, "--seed", "1", "--quiet", "--out", str(where / "g.bvh")])
+    one_line_error(capsys, rc, "g_001.bvh: cannot write: no space left on the device")
+    assert sorted(p.name for p in where.iterdir()) == ["g_002.bvh", "notes.txt"]
+    assert (where / "g_002.bvh").read_text() == "old\n"
+
+
+def test_a_disk_full_at_a_later_csv_leaves_no_skeleton_or_folder(room_for_one_clip, capsys):
+    where = room_for_one_clip
+    out = where / "sub" / "deeper" / "c.csv"
+    rc = main([*GEN3, "--seed", "1", "--quiet", "--format", "csv", "--out", str(out)])
+    one_line_error(capsys, rc, "c_001.csv: cannot write: no space left on the device")
+    assert list(where.iterdir()) == []  # nor the .skel, the first CSV, its sidecar, sub/
+
+
+# -- the study's database ----------------------------------------------------------------------
+@pytest.mark.parametrize("fs", ["read_only", "full"])
+def test_the_study_database_cannot_be_written(fs, request, tmp_path, capsys) -> None:
+    from affectmotion.apps.study.storage import StudyStore
+    from test_study_helpers import make_study
+
+    where = request.getfixturevalue(fs)
+    before = sorted(p.name for p in where.iterdir())
+    reason = {"read_only": "read-only file system", "full": "no space left on the device"}[fs]
+    db = where / "study.sqlite"
+    with pytest.raises(
+        OutputError, match=f"study.sqlite: cannot write the study database: {reason}"
+    ):
+        StudyStore(db, ["clip_0001"])
+    make_study(tmp_path / "study", [("recorded", 0.0, 0.0)])
+    rc = main(["study", "serve", str(tmp_path / "study"), "--db", str(db), "--port", "0"])
+    one_line_error(capsys, rc, str(db), reason)
+    assert sorted(p.name for p in where.iterdir()) == before  # no empty database left
+
+
+def test_a_study_database_on_a_file_system_made_read_only(tmp_path) -> None:
+    from affectmotion.apps.study.storage import StudyStore
+
+    where = tmp_path / "m"
+    _mount(where, "size=256k")
+    try:
+        StudyStore(where / "study.sqlite", ["clip_0001"]).close()
+        size = (where / "study.sqlite").stat().st_size
+        subprocess.run(["mount", "-o", "remount,ro", str(where)], check=True, timeout=20)
+        with pytest.raises(OutputError, match=r"study\.sqlite: .* database: read-only file system"):
+            StudyStore(where / "study.sqlite", ["clip_0001"])
+        assert [p.name for p in where.iterdir()] == ["study.sqlite"]  # kept, whole
+        assert (where / "study.sqlite").stat().st_size == size
+    finally:
+        subprocess.run(["umount", "-l", str(where)], capture_output=True, timeout=20)
+
+
+def fill(where: Path) -> None:
+    """Fill the file system of ``where`` with one file, ``filler``."""
+    fd = os.open(where / "filler", os.O_WRONLY | os.O_CREAT)
+    try:
+        while True:
+            os.write(fd, b"\0" * 4096)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def test_a_full_disk_keeps_the_old_file(full) -> None:

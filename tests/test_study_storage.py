@@ -72,8 +72,11 @@ def test_store_rejects_a_database_of_another_study(tmp_path) -> None:
     with pytest.raises(ConfigError, match="other clips"):
         StudyStore(db, [*CLIPS, "clip_0004"])
     (tmp_path / "junk.sqlite").write_bytes(b"not a database at all" * 100)
-    with pytest.raises(ConfigError, match=r"junk\.sqlite"):
+    with pytest.raises(ConfigError, match=r"junk\.sqlite: not a usable study database"):
         StudyStore(tmp_path / "junk.sqlite", CLIPS)
+    # a refused file that was there before is left as it was, and so is the other study's
+    assert (tmp_path / "junk.sqlite").read_bytes() == b"not a database at all" * 100
+    assert StudyStore(db, CLIPS).counts() == (0, 0)
     with pytest.raises(ValueError):
         StudyStore(db, CLIPS).create_participant(["clip_0001", "clip_0001", "clip_0002"])
 

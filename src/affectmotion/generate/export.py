@@ -21,6 +21,9 @@ frame, the equivalent angles nearest the previous ones.
 
 from __future__ import annotations
 
+import contextlib
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +36,7 @@ from affectmotion.mocap.convention import LAYOUTS, apply_layout
 from affectmotion.mocap.positions import (
     PointMotion,
     bone_lengths,
+    sidecar_path,
     with_bone_lengths,
     write_point_skeleton,
     write_position_csv,
@@ -196,9 +200,37 @@ def export_generation(
     channel ``layout``, see :func:`write_motion`)."""
     paths = output_paths(out, gen.n_streams, fmt)
     if fmt == "npy":
-        return [write_rows(p, gen.rows[i]) for i, p in enumerate(paths)]
+        with all_or_nothing(paths):
+            return [write_rows(p, gen.rows[i]) for i, p in enumerate(paths)]
     motions = generation_motions(checkpoint, gen, name or Path(out).stem)
     if fmt == "csv":
         skel = output_paths(out, 1, "csv")[0].with_suffix(".skel")
-        return write_point_files(paths, motions, skel, reference_bone_lengths(checkpoint))
-    return [write_motion(p, m, fmt, layout) for p, m in zip(paths, motions, strict=True)]
+        with all_or_nothing([skel, *paths, *map(sidecar_path, paths)]):
+            return write_point_files(paths, motions, skel, reference_bone_lengths(checkpoint))
+    with all_or_nothing(paths):
+        return [write_motion(p, m, fmt, layout) for p, m in zip(paths, motions, strict=True)]
+
+
+@contextlib.contextmanager
+def all_or_nothing(files: list[Path]) -> Iterator[None]:
+    """A block that writes ``files`` (each atomically): if it fails (a later clip on a full
+    disk), the ones it created are removed, with the folders made for them, so a failed
+    command leaves nothing of its own behind; files that were there before are never removed."""
+    before = {p for p in files if os.path.lexists(p)}
+    folders = []
+    for folder in {p.parent for p in files}:
+        for f in (folder, *folder.parents):
+            if os.path.lexists(f):
+                break
+            folders.append(f)
+    try:
+        yield
+    except BaseException:
+        for p in files:
+            if p not in before:
+                with contextlib.suppress(OSError):
+                    p.unlink()
+        for f in sorted(set(folders), key=lambda f: len(f.parts), reverse=True):
+            with contextlib.suppress(OSError):
+                f.rmdir()  # only if empty
+        raise

@@ -16,7 +16,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -27,7 +29,7 @@ from affectmotion.affect import ZONES
 from affectmotion.atomic import check_writable, remove_stale_temps
 from affectmotion.corpus import load_corpus
 from affectmotion.corpus.clip import Clip
-from affectmotion.errors import ConfigError
+from affectmotion.errors import ConfigError, OutputError
 from affectmotion.model.backend import Backend, get_backend
 from affectmotion.model.checkpoint import (
     Checkpoint,
@@ -212,13 +214,26 @@ def _fit(
         history=template.history if state is not None else (),
         progress=progress,
     )
-    trainer.run()
-    trained = trainer.checkpoint()
-    if xp.name != "numpy":  # vetted (and returned) on the CPU, as a loaded checkpoint is
-        trained = dataclasses.replace(trained, model=trained.model.to(get_backend("numpy")))
-    vetted, vetting = with_vetted_seeds(trained, clips, config.data.vet_seconds, progress=progress)
-    if out is not None:
-        save_checkpoint(out, vetted)
+    new_log = log is not None and not os.path.lexists(log)
+    new_folders = [] if log is None else [f for f in Path(log).parents if not os.path.lexists(f)]
+    try:
+        trainer.run()
+        trained = trainer.checkpoint()
+        if xp.name != "numpy":  # vetted (and returned) on the CPU, as a loaded checkpoint is
+            trained = dataclasses.replace(trained, model=trained.model.to(get_backend("numpy")))
+        vetted, vetting = with_vetted_seeds(
+            trained, clips, config.data.vet_seconds, progress=progress
+        )
+        if out is not None:
+            save_checkpoint(out, vetted)
+    except OutputError:
+        if new_log:  # a run that cannot write its output leaves no log of its own behind
+            with contextlib.suppress(OSError):
+                os.unlink(log)
+            for folder in new_folders:  # deepest first; only if empty
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+        raise
     if say is not None:
         for line in vetting.lines():
             say(line)

@@ -9,10 +9,12 @@ constraints make a duplicate impossible even across processes sharing the file.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import hashlib
 import json
 import math
+import os
 import secrets
 import sqlite3
 import threading
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from affectmotion.atomic import ensure_dir
-from affectmotion.errors import ConfigError, DataNotFoundError
+from affectmotion.errors import ConfigError, DataNotFoundError, OutputError
 
 SCHEMA_VERSION = 1
 
@@ -123,6 +125,36 @@ def _now() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
 
 
+#: SQLite's primary result codes of a database that cannot be written, and what they mean.
+_SQLITE_REASONS = {
+    3: "permission denied",  # SQLITE_PERM
+    8: "read-only",  # SQLITE_READONLY
+    10: "input/output error",  # SQLITE_IOERR
+    13: "no space left on the device",  # SQLITE_FULL
+    14: "cannot create or open it",  # SQLITE_CANTOPEN
+}
+
+
+def database_error(path: Path, exc: sqlite3.Error) -> ConfigError | OutputError:
+    """``exc`` (raised opening or setting up the database ``path``) as a one-line user error:
+    OutputError with the reason for a file that cannot be written (a read-only folder or file
+    system, a full disk, no permission), else ConfigError (not a study database)."""
+    code = (getattr(exc, "sqlite_errorcode", None) or 0) & 0xFF
+    reason = _SQLITE_REASONS.get(code)
+    if reason is None:
+        return ConfigError(f"{path}: not a usable study database: {exc}")
+    if code in (3, 8, 14):  # say why, where the folder tells
+        folder = path.parent
+        with contextlib.suppress(OSError):
+            if os.statvfs(folder).f_flag & os.ST_RDONLY:
+                reason = "read-only file system"
+            elif not os.access(folder, os.W_OK) or (
+                os.path.exists(path) and not os.access(path, os.W_OK)
+            ):
+                reason = "permission denied"
+    return OutputError(f"{path}: cannot write the study database: {reason}")
+
+
 def _clip_set_digest(clip_ids: Sequence[str]) -> str:
     return hashlib.sha256("\n".join(sorted(clip_ids)).encode("utf-8")).hexdigest()
 
@@ -135,6 +167,7 @@ class StudyStore:
         self.clip_ids = frozenset(clip_ids)
         self._lock = threading.Lock()
         ensure_dir(self.path.parent)
+        existed = os.path.lexists(self.path)
         try:
             self._db = sqlite3.connect(
                 self.path, isolation_level=None, check_same_thread=False, timeout=10.0
@@ -144,12 +177,20 @@ class StudyStore:
             self._db.execute("PRAGMA foreign_keys=ON")
             self._db.execute("PRAGMA busy_timeout=10000")
             self._db.executescript(_SCHEMA)
-        except sqlite3.DatabaseError as exc:
-            raise ConfigError(f"{self.path}: not a usable study database: {exc}") from exc
-        if str(mode).lower() != "wal":
-            raise ConfigError(f"{self.path}: SQLite refused WAL mode (got {mode!r})")
-        self.journal_mode = str(mode).lower()
-        self._check_meta(clip_ids)
+            if str(mode).lower() != "wal":
+                raise ConfigError(f"{self.path}: SQLite refused WAL mode (got {mode!r})")
+            self.journal_mode = str(mode).lower()
+            self._check_meta(clip_ids)
+        except (sqlite3.Error, ConfigError) as exc:
+            if hasattr(self, "_db"):
+                self._db.close()
+            if not existed:  # a database this call began: nothing of it left behind
+                for suffix in ("", "-wal", "-shm", "-journal"):
+                    with contextlib.suppress(OSError):
+                        os.unlink(f"{self.path}{suffix}")
+            if isinstance(exc, ConfigError):
+                raise
+            raise database_error(self.path, exc) from None
 
     def _check_meta(self, clip_ids: Sequence[str]) -> None:
         digest = _clip_set_digest(clip_ids)
