@@ -1,6 +1,7 @@
 """Each live-viewer client's own message budget: a well-behaved client is never limited, a
 flooding one has its excess dropped unread, its socket read no faster than its rate, and is
-closed (1008, with the reason) if it goes on; the other clients keep their frame rate. And
+closed (1008, with the reason) if it goes on, its agent held out of the crowd meanwhile; the
+other clients keep their frame rate. And
 ``/api/bvh`` turns the parser's refusal of an absurd frame time into a 400 with the message."""
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import pytest
 
 from affectmotion.apps.web import server
 from affectmotion.apps.web.server import ClientBudget
-from affectmotion.apps.web.session import Hub
+from affectmotion.apps.web.session import OUTBOX_FRAMES, Hub
 from affectmotion.model.checkpoint import load_checkpoint
 from test_web_model import web_model_path
 from test_web_server import FPS, collect, hello_of, run, serving
@@ -73,6 +74,56 @@ def test_malformed_messages_have_an_allowance() -> None:
     assert budget.malformed(1.6) == "drop"
     assert budget.malformed(server.FLOOD_SECONDS + 0.1) == "close"
     assert "too many malformed messages" in budget.reason
+
+
+def test_a_client_is_flooding_until_it_earns_some_of_its_budget_back() -> None:
+    rate = ClientBudget()
+    assert not rate.flooding(0.0)
+    for _ in range(server.MESSAGE_BURST + 10):
+        rate.take(0.0)
+    assert rate.flooding(0.0) and rate.flooding(0.1)
+    assert not rate.flooding(0.5)  # a fifth of a second of its rate back
+    junk = ClientBudget()
+    for _ in range(server.MALFORMED_BURST + 1):
+        junk.malformed(0.0)
+    assert junk.flooding(1.0)
+    assert not junk.flooding(5.5)  # five malformed messages' allowance back
+
+
+def test_a_flooders_agent_is_held_out_of_the_crowd_until_it_stops(checkpoint) -> None:
+    """While a client floods, the hub steps no agent for it (no seeding, no step, no frames);
+    once it stops, its agent rejoins and it gets frames again."""
+
+    async def main() -> None:
+        hub = Hub(checkpoint, fps=FPS, seed=6)
+        async with serving(hub) as url, aiohttp.ClientSession() as http:
+            bystander = await http.ws_connect(url + "/ws")
+            await hello_of(bystander)
+            flooder = await http.ws_connect(url + "/ws")
+            await hello_of(flooder)
+            await collect(flooder, 3)
+            assert hub.status()["stepping"] == 2
+            for i in range(server.MESSAGE_BURST + 60):  # a second of its rate too many
+                await flooder.send_str(json.dumps({"type": "ping", "id": i}))
+            deadline = time.monotonic() + 5
+            while hub.status()["stepping"] != 1 and time.monotonic() < deadline:
+                await asyncio.sleep(0.01)
+            assert len(hub) == 2 and hub.status()["stepping"] == 1
+            frames, _ = await collect(bystander, 10)  # the others stream on
+            assert len(frames) == 10
+            await asyncio.sleep(2.0)  # it stopped: what it sent is read, its budget grows back
+            await flooder.send_str(json.dumps({"type": "ping", "id": -1}))
+            deadline = time.monotonic() + 5
+            while hub.status()["stepping"] != 2 and time.monotonic() < deadline:
+                await asyncio.sleep(0.01)
+            assert hub.status()["stepping"] == 2
+            # frames again: more than its outbox kept from before it flooded
+            frames, _ = await collect(flooder, OUTBOX_FRAMES + 10)
+            assert frames[-1][0] - frames[0][0] >= 10
+            await flooder.close()
+            await bystander.close()
+
+    run(main())
 
 
 def test_a_burst_flooder_is_closed_with_the_reason_and_others_stream_on(checkpoint) -> None:

@@ -13,8 +13,11 @@ Each connection has its own message budget (:class:`ClientBudget`): above
 :data:`MESSAGES_PER_SECOND` its messages are dropped unread and its socket is read no faster
 than that (the flood waits in the client's own buffers), so a flooding client cannot take
 frames from the others; one that keeps flooding, or sends too many malformed messages, is
-closed (1008, with the reason). The page routes, JSON errors, security headers and the
-serving loop are :mod:`affectmotion.apps.http`'s.
+closed (1008, with the reason). While a client floods, its agent is held out of the hub's
+crowd (:attr:`Session.held`): flooders cost the tick nothing. Sockets are read
+:data:`WS_READ_BYTES` at a time, so parsing one flooder's buffer never holds up the others.
+The page routes, JSON errors, security headers and the serving loop are
+:mod:`affectmotion.apps.http`'s.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import socket
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
@@ -47,6 +51,12 @@ MAX_UPLOAD = 64 * 1024 * 1024
 #: WebSocket messages above this close the connection (aiohttp's own check); messages between
 #: protocol.MAX_MESSAGE_BYTES and this get an error reply.
 WS_HARD_LIMIT = 1024 * 1024
+#: Bytes read from a WebSocket's socket at a time (asyncio's default is 256 KiB): aiohttp
+#: parses each read whole, and a flooder's 256 KiB are ~20,000 messages parsed while every
+#: other client waits; a tenth of that keeps each pause short.
+WS_READ_BYTES = 16 * 1024
+#: The kernel's receive buffer for a WebSocket (bytes): what a flooder can push before it blocks.
+WS_RCVBUF = 64 * 1024
 #: Messages a second one client may send (the page sends at most ~30 affect messages a second
 #: and a ping now and then), in bursts of up to MESSAGE_BURST; more are dropped unread.
 MESSAGES_PER_SECOND = 60
@@ -60,8 +70,8 @@ FLOOD_SECONDS = 5.0
 #: one a second.
 MALFORMED_BURST = 30
 MALFORMED_PER_SECOND = 1.0
-#: How long a connection closed for its budget may take to answer the close (aiohttp reads on
-#: meanwhile, at full speed: a flooder never answers, so this is kept short).
+#: How long the close frame of a connection closed for its budget may take to be written
+#: (the socket is closed right after; its answer is not awaited: a flooder never sends one).
 CLOSE_SECONDS = 0.05
 CONTENT_SECURITY_POLICY = (
     "default-src 'self'; connect-src 'self'; img-src 'self' data:; frame-ancestors 'none'"
@@ -158,6 +168,16 @@ class ClientBudget:
         self.dropped += 1
         return "drop"
 
+    def flooding(self, now: float) -> bool:
+        """Whether the client is over its rate or past its malformed allowance at ``now``
+        (and has not yet earned some of it back)."""
+        self._refill(now)
+        if self.tokens >= max(self.burst / 10, 2.0):
+            self.over_since = None
+        if self.malformed_tokens >= 5.0:
+            self.malformed_since = None
+        return self.over_since is not None or self.malformed_since is not None
+
     def wait_s(self) -> float:
         """Seconds until the next message could be handled (how long to leave the socket)."""
         return max(1.0 - self.tokens, 0.0) / self.rate
@@ -180,13 +200,21 @@ class ClientBudget:
         return "drop"
 
 
-async def _refuse(ws: web.WebSocketResponse, reason: str) -> None:
-    """Close a connection that broke its budget (1008 and ``reason``), waiting at most
-    :data:`CLOSE_SECONDS` for the client's answer (a flooder may never read it)."""
+async def _refuse(ws: web.WebSocketResponse, request: web.Request, reason: str) -> None:
+    """Close a connection that broke its budget: send the close frame (1008 and ``reason``),
+    then close the socket at once, without reading on for the client's answer (a flooder's
+    answer comes after a socket buffer of messages the server would have to parse); the
+    frame gets at most :data:`CLOSE_SECONDS` to be written."""
+    closing = asyncio.ensure_future(
+        ws.close(code=WSCloseCode.POLICY_VIOLATION, message=reason.encode(), drain=False)
+    )
+    await asyncio.sleep(0)  # the close frame goes into the socket's write buffer
+    transport = request.transport
+    if transport is not None:
+        transport.pause_reading()
+        transport.close()  # sends what is buffered (the close frame), then closes
     with contextlib.suppress(Exception):
-        await asyncio.wait_for(
-            ws.close(code=WSCloseCode.POLICY_VIOLATION, message=reason.encode()), CLOSE_SECONDS
-        )
+        await asyncio.wait_for(closing, CLOSE_SECONDS)
 
 
 async def _pump(ws: web.WebSocketResponse, session: Session) -> None:
@@ -239,6 +267,13 @@ async def websocket(request: web.Request) -> web.StreamResponse:
     hub = request.app[HUB]
     ws = web.WebSocketResponse(max_msg_size=WS_HARD_LIMIT, heartbeat=30.0, compress=False)
     await ws.prepare(request)
+    transport = request.transport
+    if transport is not None and hasattr(transport, "max_size"):  # asyncio's socket transport
+        transport.max_size = WS_READ_BYTES
+    sock = transport.get_extra_info("socket") if transport is not None else None
+    if sock is not None:
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, WS_RCVBUF)
     try:
         session = hub.join()
     except HubFull as exc:
@@ -248,6 +283,8 @@ async def websocket(request: web.Request) -> web.StreamResponse:
     pump = asyncio.create_task(_pump(ws, session))
     budget = ClientBudget()
     loop = asyncio.get_running_loop()
+    # while it floods, its agent stays out of the crowd: no seeding, no step, no frames
+    session.held = lambda: budget.flooding(loop.time())
     try:
         session.outbox.put_text(json.dumps(hub.hello(session)))
         async for msg in ws:
@@ -258,7 +295,7 @@ async def websocket(request: web.Request) -> web.StreamResponse:
                 await asyncio.sleep(budget.wait_s())
                 continue
             if verdict == "close":
-                await _refuse(ws, budget.reason)
+                await _refuse(ws, request, budget.reason)
                 break
             reply: dict[str, Any] | None
             try:
@@ -268,7 +305,7 @@ async def websocket(request: web.Request) -> web.StreamResponse:
             except protocol.ProtocolError as exc:
                 verdict = budget.malformed(loop.time())
                 if verdict == "close":
-                    await _refuse(ws, budget.reason)
+                    await _refuse(ws, request, budget.reason)
                     break
                 reply = exc.reply() if verdict == "reply" else None
             if reply is not None:

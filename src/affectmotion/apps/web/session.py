@@ -10,6 +10,8 @@ frame in its :class:`Outbox`. A slow reader only loses its own oldest frames.
 The crowd is only changed by the tick loop, between steps: joining, leaving, pausing and
 resetting set flags that the next tick applies. A paused session leaves the crowd (nothing is
 computed for it) and rejoins where its figure stood, re-seeded from the zone nearest its state.
+So does a held one (:attr:`Session.held`, e.g. a connection the server sees flooding): a
+flooder costs no seeding and no step while it floods.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import json
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -93,6 +96,10 @@ class Outbox:
         return texts, frames
 
 
+def _never() -> bool:
+    return False
+
+
 class Session:
     """One connected browser: the affect it commands, the affect its agent runs at, its
     generator, its frame counter and its outbox."""
@@ -105,6 +112,8 @@ class Session:
         self.tempo_target: float | None = None  # commanded tempo; None: the affect's
         self.tempo: float | None = None  # the tempo the agent runs at; None: the affect's
         self.paused = False
+        #: Asked each tick; True keeps the agent out of the crowd (no frames) meanwhile.
+        self.held: Callable[[], bool] = _never
         self.gone = False
         self.reset_requested = False
         self.reset_reason = "agent reset"
@@ -292,12 +301,12 @@ class Hub:
         """Apply joins, leaves, pauses and resets to the crowd (between steps only)."""
         for i in reversed(range(len(self.members))):
             s = self.members[i]
-            if s.gone or s.paused:
+            if s.gone or s.paused or s.held():
                 self.crowd.remove(i)
                 del self.members[i]
         members = set(map(id, self.members))
         for s in self.sessions.values():
-            if not s.paused and id(s) not in members:
+            if not s.paused and id(s) not in members and not s.held():
                 self.crowd.add(s.rng, s.start)
                 self.members.append(s)
         for i, s in enumerate(self.members):
