@@ -23,7 +23,7 @@ from affectmotion.apps.web.server import ClientBudget
 from affectmotion.apps.web.session import OUTBOX_FRAMES, Hub
 from affectmotion.model.checkpoint import load_checkpoint
 from test_web_model import web_model_path
-from test_web_server import FPS, collect, hello_of, run, serving
+from test_web_server import FPS, collect, hello_of, run, serving, two_clients
 
 
 @pytest.fixture(scope="module")
@@ -97,10 +97,7 @@ def test_a_flooders_agent_is_held_out_of_the_crowd_until_it_stops(checkpoint) ->
     async def main() -> None:
         hub = Hub(checkpoint, fps=FPS, seed=6)
         async with serving(hub) as url, aiohttp.ClientSession() as http:
-            bystander = await http.ws_connect(url + "/ws")
-            await hello_of(bystander)
-            flooder = await http.ws_connect(url + "/ws")
-            await hello_of(flooder)
+            bystander, flooder = await two_clients(http, url)
             await collect(flooder, 3)
             assert hub.status()["stepping"] == 2
             for i in range(server.MESSAGE_BURST + 60):  # a second of its rate too many
@@ -130,10 +127,7 @@ def test_a_burst_flooder_is_closed_with_the_reason_and_others_stream_on(checkpoi
     async def main() -> None:
         hub = Hub(checkpoint, fps=FPS, seed=7)
         async with serving(hub) as url, aiohttp.ClientSession() as http:
-            bystander = await http.ws_connect(url + "/ws")
-            await hello_of(bystander)
-            flooder = await http.ws_connect(url + "/ws")
-            await hello_of(flooder)
+            bystander, flooder = await two_clients(http, url)
             t0 = time.monotonic()
             with contextlib.suppress(ConnectionError):
                 for i in range(1500):  # more than FLOOD_SECONDS of its rate

@@ -58,6 +58,19 @@ async def hello_of(ws: aiohttp.ClientWebSocketResponse) -> dict:
     return hello
 
 
+async def two_clients(
+    http: aiohttp.ClientSession, url: str
+) -> tuple[aiohttp.ClientWebSocketResponse, aiohttp.ClientWebSocketResponse]:
+    """A bystander and a second client connected to the live server at ``url``, each past its
+    hello."""
+    clients = []
+    for _ in range(2):
+        ws = await http.ws_connect(url + "/ws")
+        await hello_of(ws)
+        clients.append(ws)
+    return clients[0], clients[1]
+
+
 async def collect(
     ws: aiohttp.ClientWebSocketResponse, n_frames: int, timeout: float = 20.0
 ) -> tuple[list[tuple], list[dict]]:
@@ -203,10 +216,7 @@ def test_malformed_messages_never_break_the_server(checkpoint) -> None:
     async def main() -> None:
         hub = Hub(checkpoint, fps=FPS, seed=3)
         async with serving(hub) as url, aiohttp.ClientSession() as http:
-            bystander = await http.ws_connect(url + "/ws")
-            await hello_of(bystander)
-            ws = await http.ws_connect(url + "/ws")
-            await hello_of(ws)
+            bystander, ws = await two_clients(http, url)
             for text in MALFORMED_TEXT:
                 await ws.send_str(text)
             await ws.send_bytes(bytes(range(256)) * 4)
