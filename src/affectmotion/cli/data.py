@@ -26,14 +26,12 @@ from tqdm import tqdm
 
 from affectmotion.cli.common import add_manifest_options
 from affectmotion.errors import AffectMotionError, ConfigError, MocapFormatError
+from affectmotion.mocap.skeleton import MAX_FPS  # above it a resampling target is a typo
 
 if TYPE_CHECKING:
     from affectmotion.mocap.positions import PointMotion
     from affectmotion.mocap.skeleton import Motion
     from affectmotion.representation import Representation
-
-MAX_FPS = 10_000.0  # a resampling target above this is a typo, and would exhaust memory
-
 
 # -- helpers -----------------------------------------------------------------------------------
 

@@ -23,7 +23,7 @@ from affectmotion.mocap.rotations import (
     euler_quaternions,
     slerp,
 )
-from affectmotion.mocap.skeleton import MAX_FRAME_TIME, MIN_FRAME_TIME, Motion
+from affectmotion.mocap.skeleton import MAX_FPS, MIN_FPS, Motion
 
 #: most numbers (frames x channels) a resampled motion may hold (400 MB of float64)
 MAX_RESAMPLED_VALUES = 50_000_000
@@ -62,9 +62,8 @@ def resample(
     None). ``phase`` (only for an integer ratio k, 0 <= phase < k) is the first frame kept."""
     if fps is None:
         return motion
-    lo, hi = 1.0 / MAX_FRAME_TIME, 1.0 / MIN_FRAME_TIME
-    if not (np.isfinite(fps) and lo <= fps <= hi):
-        raise ConfigError(f"target fps must be in [{lo:g}, {hi:g}], got {fps:g}")
+    if not (np.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
+        raise ConfigError(f"target fps must be in [{MIN_FPS:g}, {MAX_FPS:g}], got {fps:g}")
     step = _integer_step(motion.fps, fps)
     if phase and (step is None or not 0 <= phase < step):
         raise ConfigError(

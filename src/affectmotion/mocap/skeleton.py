@@ -309,6 +309,7 @@ class Motion:
 #: +-MAX_POSITION file units (100 km in centimetres, 10 km in millimetres)
 MIN_FRAME_TIME = 1e-4
 MAX_FRAME_TIME = 10.0
+MIN_FPS, MAX_FPS = 1.0 / MAX_FRAME_TIME, 1.0 / MIN_FRAME_TIME
 MAX_ANGLE = 1e6
 MAX_POSITION = 1e7
 
@@ -317,9 +318,10 @@ def check_frame_rate(
     fps: float, path: str | Path | None, line: int | None = None, what: str = "frame rate"
 ) -> None:
     """Raise :class:`MocapFormatError` unless ``fps`` is within the bounds above."""
-    lo, hi = 1.0 / MAX_FRAME_TIME, 1.0 / MIN_FRAME_TIME
-    if not (np.isfinite(fps) and lo <= fps <= hi):
-        raise MocapFormatError(path, f"{what} {fps:g} fps is outside [{lo:g}, {hi:g}] fps", line)
+    if not (np.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
+        raise MocapFormatError(
+            path, f"{what} {fps:g} fps is outside [{MIN_FPS:g}, {MAX_FPS:g}] fps", line
+        )
 
 
 def check_channel_range(
