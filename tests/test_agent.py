@@ -14,6 +14,8 @@ from affectmotion.generate.agent import Agent, Crowd
 from affectmotion.generate.export import generation_motions
 from affectmotion.generate.sampler import generate
 from affectmotion.generate.schedule import constant, transition
+from affectmotion.model.checkpoint import load_checkpoint
+from affectmotion.pretrained import default_model_path
 from affectmotion.representation.root import RootStart
 
 GIBBS = 8
@@ -29,10 +31,11 @@ def ckpt(data_root: Path):
     [constant(0.4, 0.9), transition([1, 1], [-1.5, -1.5], hold=6, frames=12)],
     ids=["constant", "ramp"],
 )
-def test_agent_steps_give_exactly_the_frames_of_batch_generation(ckpt, schedule) -> None:
+@pytest.mark.parametrize("smoothing", ["causal", "none"])
+def test_agent_steps_give_exactly_the_frames_of_batch_generation(ckpt, schedule, smoothing) -> None:
     T = 30
-    gen = generate(ckpt, schedule, T, rng=1234, n_gibbs=GIBBS)
-    agent = Agent(ckpt, rng=1234, n_gibbs=GIBBS)
+    gen = generate(ckpt, schedule, T, rng=1234, n_gibbs=GIBBS, smoothing=smoothing)
+    agent = Agent(ckpt, rng=1234, n_gibbs=GIBBS, smoothing=smoothing)
     values = schedule.values(T)
     poses = [agent.step(*values[t]) for t in range(T)]
     rows = np.stack([p.row for p in poses])
@@ -49,7 +52,7 @@ def test_a_crowd_gives_the_frames_of_batch_generation_per_agent(ckpt) -> None:
     B, T = 5, 12
     rng = np.random.default_rng(0)
     values = rng.uniform(-1.5, 1.5, size=(B, T, 2)).astype(np.float32)
-    gen = generate(ckpt, values, T, count=B, rng=99, n_gibbs=GIBBS)
+    gen = generate(ckpt, values, T, count=B, rng=99, n_gibbs=GIBBS, smoothing="causal")
     crowd = Crowd(ckpt, B, rng=99, n_gibbs=GIBBS)
     rows = np.stack([crowd.step(values[:, t, 0], values[:, t, 1]).rows for t in range(T)], 1)
     assert np.array_equal(rows, gen.rows)
@@ -107,7 +110,7 @@ def test_bone_lengths_of_poses_are_the_skeletons(ckpt) -> None:
 
 
 def test_the_agent_keeps_its_history_and_can_be_reset(ckpt) -> None:
-    agent = Agent(ckpt, rng=3, n_gibbs=GIBBS, record=True)
+    agent = Agent(ckpt, rng=3, n_gibbs=GIBBS, record=True, smoothing="none")
     rows = [agent.step(-1, -1).row for _ in range(8)]
     assert agent.zone == "LVLA"
     assert np.array_equal(agent.history, np.stack(rows[-6:]))
@@ -141,7 +144,7 @@ def test_agents_can_join_and_leave_a_crowd(ckpt) -> None:
 def test_position_models_give_point_poses(data_root: Path) -> None:
     ck = random_positions_checkpoint(data_root)
     sched = transition([0, 0], [1, -1], hold=3, frames=6)
-    gen = generate(ck, sched, 12, rng=4, n_gibbs=GIBBS)
+    gen = generate(ck, sched, 12, rng=4, n_gibbs=GIBBS, smoothing="causal")
     agent = Agent(ck, rng=4, n_gibbs=GIBBS)
     poses = [agent.step(*v) for v in sched.values(12)]
     assert np.array_equal(np.stack([p.row for p in poses]), gen.rows[0])
@@ -184,3 +187,19 @@ def test_a_sampler_and_settings_beside_it_are_refused(ckpt) -> None:
     a, b = Agent(ckpt, rng=3, sampler=s), Agent(ckpt, rng=3, n_gibbs=2)
     for _ in range(3):
         np.testing.assert_array_equal(a.step(0.5, 0.5).positions, b.step(0.5, 0.5).positions)
+
+
+def test_a_smoothing_agent_shows_filtered_frames_but_is_conditioned_on_raw_ones() -> None:
+    ckpt = load_checkpoint(default_model_path())  # the shipped model: a real gait to smooth
+    T = 40
+    gen = generate(ckpt, constant(0.0, 1.0), T, rng=5, smoothing="causal")
+    agent = Agent(ckpt, rng=5)  # causal by default
+    shown = np.stack([agent.step(0.0, 1.0).row for _ in range(T)])
+    assert np.array_equal(shown, gen.rows[0])
+    # what the model is conditioned on is its own raw frames, not what was shown
+    assert np.array_equal(agent.history, gen.raw_rows[0, -6:])
+    assert not np.allclose(shown, gen.raw_rows[0])
+    jerk = lambda r: np.abs(np.diff(r, 3, axis=0)).mean()  # noqa: E731
+    assert jerk(shown) < 0.7 * jerk(gen.raw_rows[0])
+    with pytest.raises(ConfigError, match="cannot look ahead"):
+        Agent(ckpt, rng=5, smoothing="zero-phase")

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from affectmotion.affect import zone_centre, zone_of
 from affectmotion.corpus.clip import Clip
 from affectmotion.errors import ConfigError
-from affectmotion.evaluate.body import DEFAULT_FPS, to_body
+from affectmotion.evaluate.body import to_body
 from affectmotion.evaluate.features import window_features
 from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.generate.export import rows_to_motion
@@ -197,7 +197,7 @@ def transition_set(
 ) -> list[GeneratedClip]:
     """Clips whose commanded affect holds one zone, ramps to another, then holds it, for each
     (source zone, target zone) of ``transitions`` (named ``"SOURCE->TARGET"``)."""
-    fps = float(getattr(checkpoint.representation, "fps_", DEFAULT_FPS))
+    fps = checkpoint.fps
     hold, ramp, after = (round(x * fps) for x in (hold_s, ramp_s, after_s))
     n = hold + ramp + after
     t = np.arange(n)

@@ -300,7 +300,7 @@ def evaluate_model(
     if loaded_mlp is not None and not gen.mlp:
         _say(log, f"MLP baseline: the shipped {mlp_path} (--mlp-steps N trains one instead)")
     corpus = settings.corpus or ckpt.meta.corpus or DEFAULT_CORPUS
-    fps = float(getattr(ckpt.representation, "fps_", 30.0))
+    fps = ckpt.fps
     ref_clips, ref = _reference(settings, corpus, fps, rng)
     # a tempo model's training set needs its clips' tempo
     label_like(ckpt.context, ckpt.meta.tempo_scale, ref_clips)

@@ -11,7 +11,9 @@ An agent is seeded on its first step, from the checkpoint's zone nearest the sta
 asked for, with its own generator; it then draws exactly the random numbers a stream of
 :func:`~affectmotion.generate.sampler.generate` draws. So an agent (or a crowd of B agents) given
 the same seed and, frame by frame, the same states as a schedule produces exactly the frames of
-``generate(checkpoint, schedule, count=B, rng=seed)``.
+``generate(checkpoint, schedule, count=B, rng=seed, smoothing=S)`` with the crowd's own
+smoothing ``S`` (``causal`` by default for agents, which cannot look ahead; ``generate``'s
+default is the zero-phase filter).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from affectmotion.errors import ConfigError
 from affectmotion.generate.export import rows_to_motion
 from affectmotion.generate.sampler import UNSET, Sampler, Unset, sampler_for, stream_rngs
 from affectmotion.generate.seeding import pick_seed, root_start_of_end, seed_rows_from_motion
+from affectmotion.generate.smoothing import CausalFilter, Smoothing, smoothing_of
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
 from affectmotion.model.checkpoint import Checkpoint
@@ -118,7 +121,11 @@ class Crowd:
     Per agent the crowd keeps a :class:`Member` (``members``) and a row of its batched arrays:
     ``past`` (B, N*D) the model rows the next frame is conditioned on, ``frames`` (B,) frames
     generated since seeding, and ``track`` (the representation's
-    :class:`~affectmotion.representation.stepwise.RootTrack`: where each agent stands)."""
+    :class:`~affectmotion.representation.stepwise.RootTrack`: where each agent stands).
+
+    ``smoothing`` filters what the agents show (``causal``, the default: a low-pass with about
+    one frame of delay and no look-ahead, see :mod:`~affectmotion.generate.smoothing`;
+    ``none``: the model's own frames); the model is always conditioned on its raw frames."""
 
     def __init__(
         self,
@@ -133,6 +140,7 @@ class Crowd:
         sampler: Sampler | None = None,
         poses: bool = True,
         guard: float | Unset | None = UNSET,
+        smoothing: Smoothing | str | None = "causal",
     ) -> None:
         if int(n_agents) < 0:
             raise ConfigError(f"a crowd needs >= 0 agents, got {n_agents}")
@@ -165,6 +173,12 @@ class Crowd:
         self.frames = np.zeros(n, np.int64)
         self.track = self.steps.start(starts) if self.steps is not None else None
         self._last_values = np.zeros((n, self.L), np.float32)
+        self.smoothing = smoothing_of(smoothing)
+        if self.smoothing.kind == "zero-phase":
+            raise ConfigError("a live crowd cannot look ahead: use smoothing 'causal' or 'none'")
+        self.filter: CausalFilter | None = None
+        if self.smoothing.kind == "causal":
+            self.filter = CausalFilter(self.smoothing, checkpoint.fps, n, self.D)
 
     def _default_start(self) -> RootStart:
         return self._seed_clip[1] if self._seed_clip is not None else RootStart()
@@ -198,6 +212,8 @@ class Crowd:
         self.members.append(Member(rng, start, self._no_anchor()))
         self.past = np.concatenate([self.past, np.zeros((1, self.order * self.D), np.float32)])
         self.frames = np.append(self.frames, 0)
+        if self.filter is not None:
+            self.filter.append()
         if self.track is not None:
             self.track = self.track.append(start)
         return len(self) - 1
@@ -208,6 +224,8 @@ class Crowd:
         keep = np.arange(len(self)) != index
         del self.members[index]
         self.past, self.frames = self.past[keep], self.frames[keep]
+        if self.filter is not None:
+            self.filter.keep(keep)
         if self.track is not None:
             self.track = self.track.take(keep)
 
@@ -250,6 +268,8 @@ class Crowd:
             self.past[i] = rows.reshape(-1)
             m.anchor = np.array(rows[-1], np.float32)
             m.seeded = True
+        if todo and self.filter is not None:
+            self.filter.start(todo, np.stack([self.members[i].anchor for i in todo]))
         if todo and self.steps is not None and self.track is not None:
             # place each new agent's last seed frame at its start: the anchor of its trajectory
             anchors = np.stack([self.members[i].anchor for i in todo])
@@ -259,7 +279,8 @@ class Crowd:
 
     def step_rows(self, values: ArrayLike) -> np.ndarray:
         """Advance every agent one frame in the public states ``values`` (B, L) or (L,);
-        returns the new model rows (B, D) without making poses."""
+        returns the new rows (B, D), smoothed as the crowd's ``smoothing`` says, without making
+        poses."""
         v = self._values(values)
         self._last_values = v
         if len(self) == 0:
@@ -271,6 +292,8 @@ class Crowd:
         self.past[:, :-D] = self.past[:, D:]
         self.past[:, -D:] = rows
         self.frames += 1
+        if self.filter is not None:
+            rows = self.filter.step(rows)
         if self.record:
             for m, row in zip(self.members, rows, strict=True):
                 m.rows.append(row.copy())
@@ -322,7 +345,8 @@ class Agent:
     """One agent: ``step(valence, arousal) -> Pose``, at whatever rate the caller runs.
 
     The same as a :class:`Crowd` of one (``crowd`` is it); with the same ``rng`` and the same
-    states it produces exactly the frames of ``generate(checkpoint, schedule, rng=rng)``.
+    states it produces exactly the frames of ``generate(checkpoint, schedule, rng=rng,
+    smoothing="causal")`` (or of ``smoothing="none"`` when it is made with that).
     ``stream=i`` gives it the generator of stream ``i`` of that ``rng`` (agent ``i`` of a crowd,
     clip ``i`` of ``generate(..., count=C)``)."""
 
@@ -337,6 +361,7 @@ class Agent:
         record: bool = False,
         sampler: Sampler | None = None,
         stream: int = 0,
+        smoothing: Smoothing | str | None = "causal",
     ) -> None:
         if int(stream) < 0:
             raise ConfigError(f"stream must be >= 0, got {stream}")
@@ -350,6 +375,7 @@ class Agent:
             None if start is None else [start],
             record,
             sampler,
+            smoothing=smoothing,
         )
 
     @property

@@ -33,6 +33,7 @@ from tqdm import tqdm
 from affectmotion.errors import ConfigError
 from affectmotion.generate.schedule import Schedule, context_array
 from affectmotion.generate.seeding import pick_seed, root_start_of_end, seed_rows_from_motion
+from affectmotion.generate.smoothing import Smoothing, smooth_rows, smoothing_of
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
 from affectmotion.model.checkpoint import Checkpoint
@@ -243,7 +244,9 @@ def guard_bounds(
 class Generation:
     """Output of :func:`generate`: ``rows`` (B, T, D) new frames (the seed excluded),
     ``seed_rows`` (B, N, D), ``context`` (B, T, L) public values, and per stream the zone and
-    source of its seed and the root ``start`` of its last seed frame."""
+    source of its seed and the root ``start`` of its last seed frame. ``rows`` are smoothed as
+    ``smoothing`` says (:mod:`~affectmotion.generate.smoothing`); ``raw_rows`` are the model's
+    own frames (the same array when the smoothing is ``none``)."""
 
     rows: np.ndarray
     seed_rows: np.ndarray
@@ -251,6 +254,12 @@ class Generation:
     zones: list[str | None] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
     starts: list[RootStart] = field(default_factory=list)
+    raw_rows: np.ndarray | None = None
+    smoothing: Smoothing = field(default_factory=lambda: Smoothing("none"))
+
+    def __post_init__(self) -> None:
+        if self.raw_rows is None:
+            self.raw_rows = self.rows
 
     @property
     def n_streams(self) -> int:
@@ -334,6 +343,7 @@ def generate(
     sampler: Sampler | None = None,
     progress: bool = False,
     guard: float | Unset | None = UNSET,
+    smoothing: Smoothing | str | None = "zero-phase",
 ) -> Generation:
     """Generate ``count`` independent clips of ``n_frames`` frames following ``schedule``.
 
@@ -341,8 +351,10 @@ def generate(
     state (picked with its own generator), or with the last N frames of ``seed_motion``.
     ``n_gibbs`` (default 30), ``init_noise`` (0.05) and ``guard`` (0.25; ``None`` for none) set
     up the sampler; a ``sampler`` given instead carries its own, and passing any of them with
-    it is a TypeError."""
+    it is a TypeError. ``smoothing`` (``zero-phase``, ``causal`` or ``none``: the paper's
+    frames) filters the output, never what the model is conditioned on."""
     sampler = sampler_for(checkpoint, sampler, n_gibbs, init_noise, guard, "generate()")
+    smoothing = smoothing_of(smoothing)
     if int(count) < 1:
         raise ConfigError(f"count must be >= 1, got {count}")
     if n_frames is not None and int(n_frames) < 1:
@@ -380,5 +392,6 @@ def generate(
             starts.append(RootStart())
     seed_rows = np.stack(seeds).astype(_F32)
     streams = sampler.streams(seed_rows, rngs)
-    out = streams.run(checkpoint.encode_context(values), progress=progress)
-    return Generation(out, seed_rows, values, zones, sources, starts)
+    raw = streams.run(checkpoint.encode_context(values), progress=progress)
+    out = smooth_rows(raw, seed_rows, checkpoint.fps, smoothing)
+    return Generation(out, seed_rows, values, zones, sources, starts, raw, smoothing)

@@ -39,6 +39,10 @@ FORMAT = "affectmotion-checkpoint"
 FORMAT_VERSION = 1
 
 
+#: the frame rate assumed for rows without a fitted representation
+DEFAULT_ROW_FPS = 30.0
+
+
 @dataclass
 class SeedSet:
     """Seed windows of one zone: ``windows`` (n, N, D) float32 standardised rows, ``context``
@@ -157,6 +161,11 @@ class Checkpoint:
     def skeleton(self) -> Skeleton | None:
         """The BVH skeleton generation writes (None for a point or row model)."""
         return getattr(self.representation, "skeleton_", None)
+
+    @property
+    def fps(self) -> float:
+        """The frame rate of the model's rows (30 for a row model without a representation)."""
+        return float(getattr(self.representation, "fps_", DEFAULT_ROW_FPS))
 
     def encode_context(self, values: np.ndarray | list[float]) -> np.ndarray:
         """Public context values (valence, arousal, ...) -> model input z."""
