@@ -8,8 +8,8 @@ representation.
   frames per affect zone.
 - ``data roundtrip IN --out OUT [--fps F] [--convention source|standard]`` fits the
   representation on one file, transforms and inverts it, writes the result (in IN's channel
-  layout, or the standard one: translation on the root only) and prints how far the joints moved
-  and how many dimensions the model's input keeps.
+  layout, or the standard one: translation on the root only; OUT ``.glb`` / ``.gltf``: as glTF
+  2.0) and prints how far the joints moved and how many dimensions the model's input keeps.
 """
 
 from __future__ import annotations
@@ -224,12 +224,15 @@ def _positions(m: Motion | PointMotion) -> np.ndarray:
 def cmd_roundtrip(args: argparse.Namespace) -> int:
     from affectmotion.mocap.bvh import write_bvh
     from affectmotion.mocap.files import read_motion
+    from affectmotion.mocap.gltf import SUFFIXES as GLTF_SUFFIXES
     from affectmotion.mocap.positions import PointMotion, write_position_csv
 
     src, out = Path(args.input), Path(args.out)
     want = ".csv" if src.suffix.lower() == ".csv" else ".bvh"
-    if out.suffix.lower() != want:
-        raise ConfigError(f"--out {out}: a {src.suffix or 'BVH'} input is written as {want}")
+    gltf = want == ".bvh" and out.suffix.lower() in GLTF_SUFFIXES
+    if out.suffix.lower() != want and not gltf:
+        also = " (or glTF: .glb, .gltf)" if want == ".bvh" else ""
+        raise ConfigError(f"--out {out}: a {src.suffix or 'BVH'} input is written as {want}{also}")
     if out.resolve() == src.resolve():
         raise ConfigError(f"--out {out}: would overwrite the input")
     motion = read_motion(src, args.skel, args.csv_fps)
@@ -241,6 +244,11 @@ def cmd_roundtrip(args: argparse.Namespace) -> int:
         raise ConfigError(f"{src}: {exc}") from None
     if isinstance(restored, PointMotion):
         write_position_csv(out, restored)
+    elif gltf:  # no glTF reader: measure the motion the file animates (before float32)
+        from affectmotion.mocap.gltf import gltf_motion, write_gltf
+
+        write_gltf(out, restored, layout=args.convention)
+        restored, original = (gltf_motion(m, args.convention) for m in (restored, original))
     else:
         from affectmotion.mocap.convention import apply_layout
 
@@ -248,7 +256,9 @@ def cmd_roundtrip(args: argparse.Namespace) -> int:
         # the standard layout re-places the root under the hips: compare like with like
         original = apply_layout(original, args.convention)
     # measure what was written, as a user reading OUT back would see it
-    written = read_motion(out, args.skel or _skel_for(src, args.skel), original.fps)
+    written = (
+        restored if gltf else read_motion(out, args.skel or _skel_for(src, args.skel), original.fps)
+    )
     err = np.linalg.norm(_positions(written) - _positions(original), axis=-1)
     print(f"input:      {src} ({original.n_frames} frames at {original.fps:g} fps)")
     print(f"output:     {out}")
@@ -327,14 +337,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "the number of kept dimensions.",
     )
     rt.add_argument("input", metavar="IN", help="a .bvh file or position .csv")
-    rt.add_argument("--out", required=True, metavar="OUT", help="output file (.bvh or .csv)")
+    rt.add_argument(
+        "--out", required=True, metavar="OUT", help="output file (.bvh, .glb / .gltf, or .csv)"
+    )
     rt.add_argument("--fps", type=_fps, default=None, help="resample to this rate first")
     rt.add_argument(
         "--convention",
         choices=["source", "standard"],
         default="source",
-        help="BVH channels of OUT: source (IN's, default) or standard (translation on the root "
-        "only, as `generate` writes: plays the same in Blender and three.js)",
+        help="BVH (or glTF) channels of OUT: source (IN's, default) or standard (translation "
+        "on the root only, as `generate` writes: plays the same in Blender and three.js)",
     )
     _add_reader_options(rt)
     rt.set_defaults(func=cmd_roundtrip)

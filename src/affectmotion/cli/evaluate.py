@@ -27,6 +27,7 @@ from affectmotion.cli import common
 from affectmotion.cli.argtypes import positive_float as _positive_float
 from affectmotion.cli.argtypes import positive_int as _positive_int
 from affectmotion.errors import ConfigError
+from affectmotion.generate.smoothing import KINDS as SMOOTHING_KINDS
 
 if TYPE_CHECKING:
     from affectmotion.evaluate.protocols import GenerationSettings
@@ -161,6 +162,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="train the 'mlp' baseline here for this many steps (default 16000 where no shipped "
         "one fits the model; saved as OUT/mlp.npz, reuse it with --mlp)",
     )
+    p.add_argument(
+        "--smoothing",
+        choices=SMOOTHING_KINDS,
+        help="output smoothing of every generated set, as in generate (default zero-phase; "
+        "none: the paper's frames)",
+    )
+    p.add_argument(
+        "--no-paper-frames",
+        dest="paper_frames",
+        action="store_const",
+        const=False,
+        help="do not score the model's unsmoothed frames as one more set",
+    )
     p.add_argument("--recogniser", metavar="NPZ", help="reuse a saved recogniser")
     p.add_argument("--name", help="name of the scored file set in the report")
     p.add_argument("--csv-fps", dest="csv_fps", type=_positive_float, default=None,
@@ -173,7 +187,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 _FLAGS = (
     "model", "files", "labels", "corpus", "data", "out", "seed", "clips_per_zone", "seconds",
     "gibbs", "transitions", "holdout_zone", "holdout_epochs", "baselines", "crbm", "crbm_epochs",
-    "mlp", "mlp_steps", "recogniser",
+    "mlp", "mlp_steps", "smoothing", "recogniser",
     "name", "csv_fps", "skeleton",
 )  # fmt: skip
 

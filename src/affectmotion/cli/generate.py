@@ -3,7 +3,7 @@
     affectmotion generate --model M --valence V --arousal A --frames N --out OUT.bvh
         [--to-valence V2] [--to-arousal A2] [--hold H] [--transition K]
         [--schedule FILE.csv] [--seed S] [--gibbs 30] [--count C]
-        [--format bvh|csv|npy] [--bvh-layout standard|source] [--seed-clip CLIP.bvh]
+        [--format bvh|glb|gltf|csv|npy] [--bvh-layout standard|source] [--seed-clip CLIP.bvh]
         [--context NAME=VALUE ...]
 
 Without ``--model`` the packaged pretrained model is used. ``--hold`` and ``--transition`` are
@@ -27,6 +27,7 @@ from affectmotion.cli.argtypes import positive_int as _positive_int
 from affectmotion.errors import ConfigError
 from affectmotion.generate.sampler import DEFAULT_GUARD
 from affectmotion.generate.schedule import MAX_FRAMES
+from affectmotion.generate.smoothing import KINDS as SMOOTHING_KINDS
 
 
 def _duration(text: str) -> tuple[float, str]:
@@ -167,7 +168,7 @@ def extrapolation_notice(names: tuple[str, ...], points: np.ndarray) -> str | No
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from affectmotion.generate.export import export_generation, format_of
+    from affectmotion.generate.export import ROTATION_FORMATS, export_generation, format_of
     from affectmotion.generate.sampler import Sampler, generate
     from affectmotion.model.checkpoint import load_checkpoint
 
@@ -177,11 +178,12 @@ def cmd_generate(args: argparse.Namespace) -> int:
     rep = ckpt.representation
     fps = float(rep.fps_) if rep is not None else 30.0
     fmt = format_of(args.out, args.format)
-    if rep is not None and rep.kind_ == "positions" and fmt == "bvh":
-        if args.format == "bvh" or Path(args.out).suffix.lower() == ".bvh":
+    if rep is not None and rep.kind_ == "positions" and fmt in ROTATION_FORMATS:
+        if fmt != "bvh" or args.format == "bvh" or Path(args.out).suffix.lower() == ".bvh":
+            what = "BVH" if fmt == "bvh" else "glTF"
             raise ConfigError(
                 f"--out {args.out}: {path.name} generates joint positions, not rotations, and "
-                "cannot write BVH; it writes csv (positions, with a .skel and a frame-rate "
+                f"cannot write {what}; it writes csv (positions, with a .skel and a frame-rate "
                 "sidecar) or npy (the model rows): use --out NAME.csv, or --format csv or npy"
             )
         fmt = "csv"  # OUT without a suffix: the positions' own format
@@ -202,6 +204,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
     seed = args.seed
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**32))
+    if args.paper:
+        args.no_guard, args.smoothing = True, "none"
     guard = None if args.no_guard else DEFAULT_GUARD
     sampler = Sampler.for_checkpoint(ckpt, n_gibbs=args.gibbs, guard=guard)
     gen = generate(
@@ -213,6 +217,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
         seed_motion=seed_motion,
         sampler=sampler,
         progress=not args.quiet,
+        smoothing=args.smoothing,
     )
     if not np.all(np.isfinite(gen.rows)):
         bad = [i for i in range(gen.n_streams) if not np.all(np.isfinite(gen.rows[i]))]
@@ -241,7 +246,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Generate new motion with a trained model in any affective state "
         "(valence and arousal in [-1, 1]; values beyond exaggerate), a transition from one "
         "state to another, or a keyframed schedule. Writes BVH (the training skeleton), "
-        "position CSV or the raw model rows (NPY).",
+        "glTF 2.0 (.glb/.gltf: that skeleton skinned and animated, in metres), position CSV "
+        "or the raw model rows (NPY).",
     )
     common.add_model_option(p)
     p.add_argument("--valence", type=_number, help="valence of the (first) state")
@@ -277,15 +283,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, metavar="OUT", help="output file (OUT.bvh)")
     p.add_argument("--count", type=_positive_int, default=1, help="clips: OUT_000, OUT_001...")
-    p.add_argument("--format", choices=["bvh", "csv", "npy"], help="default: from OUT's suffix")
+    p.add_argument(
+        "--format",
+        choices=["bvh", "glb", "gltf", "csv", "npy"],
+        help="default: from OUT's suffix (.glb / .gltf: glTF 2.0, a skinned skeleton in metres)",
+    )
     p.add_argument(
         "--bvh-layout",
         dest="bvh_layout",
         choices=["standard", "source"],
         default="standard",
-        help="BVH channels: standard (translation on the root only, plays the same in Blender, "
-        "three.js and game engines; default) or source (the training files' channels, e.g. "
-        "Bandai's six on every joint, for a round trip into that pipeline)",
+        help="BVH (and glTF) channels: standard (translation on the root only, plays the same "
+        "in Blender, three.js and game engines; default) or source (the training files' "
+        "channels, e.g. Bandai's six on every joint, for a round trip into that pipeline)",
     )
     p.add_argument("--seed", type=_non_negative_int, help="random seed (printed when omitted)")
     p.add_argument("--gibbs", type=_non_negative_int, default=30, help="Gibbs steps per frame (30)")
@@ -300,6 +310,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the paper's procedure exactly: do not clip frames to the training rows' range "
         f"(default: clip to it widened by {round(DEFAULT_GUARD * 100)}%% of it on each side)",
+    )
+    p.add_argument(
+        "--smoothing",
+        choices=SMOOTHING_KINDS,
+        default="zero-phase",
+        help="output low-pass: zero-phase (default, 8 Hz Butterworth run both ways, no delay), "
+        "causal (6 Hz, what a live agent shows) or none (the model's frames as they are)",
+    )
+    p.add_argument(
+        "--paper",
+        action="store_true",
+        help="the paper's procedure exactly: --smoothing none and --no-guard",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_generate)

@@ -12,6 +12,7 @@ import numpy as np
 from affectmotion.affect import ZONES
 from affectmotion.evaluate.report import recogniser_warnings
 from affectmotion.evaluate.scoring import Reference, held_out_summary
+from affectmotion.evaluate.smoothness import velocity_spectrum
 from affectmotion.evaluate.table import ClipFeatures
 
 
@@ -53,9 +54,10 @@ def assemble_report(
 
 
 def set_plot_data(ref: Reference, tables: Mapping[str, ClipFeatures]) -> dict[str, dict]:
-    """Raw window features and kinematic histograms per set, for the report's plots."""
+    """Raw window features, kinematic histograms and velocity spectra per set, for the
+    report's plots."""
     feats = {"recorded": {"x": ref.table.x, "zones": ref.table.window_zones}}
-    hists = {}
+    hists, spectra = {}, {}
     for name, bodies in [("recorded", ref.table.bodies)] + [
         (n, t.bodies) for n, t in tables.items()
     ]:
@@ -64,9 +66,12 @@ def set_plot_data(ref: Reference, tables: Mapping[str, ClipFeatures]) -> dict[st
             counts = sum(ref.hist_counts(b, key) for b in bodies)
             h[key] = {"edges": ref.edges[key], "p": counts / max(float(np.sum(counts)), 1.0)}
         hists[name] = h
+        sp = velocity_spectrum(bodies)
+        if sp is not None:
+            spectra[name] = {"freqs": sp[0], "psd": sp[1]}
     for name, t in tables.items():
         feats[name] = {"x": t.x, "zones": t.window_zones}
-    return {"features": feats, "histograms": hists}
+    return {"features": feats, "histograms": hists, "spectra": spectra}
 
 
 def summary_lines(report: Mapping) -> list[str]:

@@ -25,6 +25,7 @@ from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.generate.export import rows_to_motion
 from affectmotion.generate.sampler import DEFAULT_GIBBS, generate
 from affectmotion.generate.seeding import pick_seed
+from affectmotion.generate.smoothing import Smoothing, smooth_rows
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
 from affectmotion.model.baselines import LinearAR, RepeatLast
@@ -95,6 +96,7 @@ class GibbsPredictor(Predictor):
             rng=list(rngs),
             n_gibbs=DEFAULT_GIBBS if self.n_gibbs is None else self.n_gibbs,
             progress=progress,
+            smoothing="none",  # the sets are smoothed alike, in zone_set / transition_set
         )
         return gen.rows, gen.seed_rows, gen.starts
 
@@ -157,8 +159,10 @@ def zone_set(
     n_frames: int,
     rng: np.random.Generator,
     progress: bool = False,
+    smoothing: Smoothing | str = "zero-phase",
 ) -> list[GeneratedClip]:
-    """``per_zone`` clips of ``n_frames`` frames for every zone (constant commanded affect)."""
+    """``per_zone`` clips of ``n_frames`` frames for every zone (constant commanded affect),
+    every predictor's rows smoothed alike (``smoothing``, as ``affectmotion generate`` does)."""
     if per_zone < 1 or n_frames < 1:
         raise ConfigError("need at least one clip per zone and one frame")
     zl = [z for z in zones for _ in range(per_zone)]
@@ -176,6 +180,7 @@ def zone_set(
         seeds.append(sd)
         starts += list(st)
     rows, seeds = np.concatenate(rows), np.concatenate(seeds)
+    rows = smooth_rows(rows, seeds, checkpoint.fps, smoothing)
     names = [f"{predictor.name}_{z}_{i % per_zone:02d}" for i, z in enumerate(zl)]
     motions = _motions(checkpoint, rows, seeds, starts, names)
     return [
@@ -194,9 +199,11 @@ def transition_set(
     after_s: float,
     rng: np.random.Generator,
     progress: bool = False,
+    smoothing: Smoothing | str = "zero-phase",
 ) -> list[GeneratedClip]:
     """Clips whose commanded affect holds one zone, ramps to another, then holds it, for each
-    (source zone, target zone) of ``transitions`` (named ``"SOURCE->TARGET"``)."""
+    (source zone, target zone) of ``transitions`` (named ``"SOURCE->TARGET"``), smoothed as
+    ``smoothing`` says."""
     fps = checkpoint.fps
     hold, ramp, after = (round(x * fps) for x in (hold_s, ramp_s, after_s))
     n = hold + ramp + after
@@ -214,6 +221,7 @@ def transition_set(
     sched = np.asarray(sched, dtype=np.float32)
     values = _context_values(checkpoint, sched[..., 0], sched[..., 1])
     rows, seeds, starts = predictor.run(checkpoint, values, rng.spawn(len(values)), progress)
+    rows = smooth_rows(rows, seeds, checkpoint.fps, smoothing)
     motions = _motions(checkpoint, rows, seeds, starts, names)
     return [
         GeneratedClip(

@@ -82,7 +82,9 @@ class GenerationSettings:
     given, else for the default model its shipped MLP, else one trained for ``mlp_steps`` (default
     :data:`MLP_STEPS`; given, it always trains one); an ``mlp`` checkpoint alone adds it too),
     and optionally a model retrained without ``holdout_zone`` (``holdout_epochs``, default: the
-    model's config)."""
+    model's config). Every set's rows are smoothed alike (``smoothing``, as ``generate`` does by
+    default); with ``paper_frames`` the model's own unsmoothed frames (the paper's procedure,
+    the same draws) are scored as one more set."""
 
     clips_per_zone: int = 8
     seconds: float = 8.0
@@ -95,6 +97,8 @@ class GenerationSettings:
     crbm_epochs: int = 10
     mlp: str | Path | None = None
     mlp_steps: int | None = None
+    smoothing: str = "zero-phase"
+    paper_frames: bool = True
 
 
 @dataclass
@@ -336,16 +340,22 @@ def evaluate_model(
     mlp = loaded_mlp or _mlp_baseline(gen, settings, ckpt, ref_clips, log)
     sets, tables = [score_recorded(ref, rng)], {}
     gen_rngs = rng.spawn(len(predictors) + 2)
-    runs = list(zip(predictors, [ckpt] * len(predictors), gen_rngs, strict=False))
+    sm = gen.smoothing
+    runs = [(p, ckpt, r, sm) for p, r in zip(predictors, gen_rngs, strict=False)]
+    if gen.paper_frames and gen.smoothing != "none":  # the same draws, frames unsmoothed
+        paper = G.GibbsPredictor(f"{model_name} (paper frames)", gen.gibbs)
+        runs.insert(1, (paper, ckpt, G.same_draws(gen_rngs[0]), "none"))
     if crbm is not None:
-        runs.append((G.GibbsPredictor("crbm", gen.gibbs), crbm, gen_rngs[-2]))
+        runs.append((G.GibbsPredictor("crbm", gen.gibbs), crbm, gen_rngs[-2], sm))
     if mlp is not None:  # seeded with the same windows as the model's own set
-        runs.append((G.GibbsPredictor("mlp", gen.gibbs), mlp, G.same_draws(gen_rngs[0])))
-    for pred, source, prng in runs:
+        runs.append((G.GibbsPredictor("mlp", gen.gibbs), mlp, G.same_draws(gen_rngs[0]), sm))
+    for pred, source, prng, smoothing in runs:
         _say(
             log, f"{pred.name}: {gen.clips_per_zone} clips x {len(zones)} zones, {gen.seconds:g} s"
         )
-        clips = G.zone_set(source, pred, zones, gen.clips_per_zone, n_frames, prng, progress)
+        clips = G.zone_set(
+            source, pred, zones, gen.clips_per_zone, n_frames, prng, progress, smoothing
+        )
         table = featurise(clips, progress=progress, desc=f"{pred.name} features")
         sets.append(score_clips(ref, table, rng, pred.name, progress))
         tables[pred.name] = table
@@ -355,7 +365,7 @@ def evaluate_model(
         _say(log, f"transitions: {len(EVALUATION_TRANSITIONS)} x {gen.transitions} streams")
         tclips = G.transition_set(
             ckpt, G.GibbsPredictor(model_name, gen.gibbs), EVALUATION_TRANSITIONS,
-            gen.transitions, hold, ramp, after, gen_rngs[-1], progress,
+            gen.transitions, hold, ramp, after, gen_rngs[-1], progress, sm,
         )  # fmt: skip
         transitions = G.analyse_transitions(ref.recogniser, tclips, hold, ramp, progress)
     if gen.holdout_zone:
@@ -376,6 +386,7 @@ def evaluate_model(
         "clips_per_zone": gen.clips_per_zone,
         "seconds_per_clip": gen.seconds,
         "gibbs": gen.gibbs,
+        "smoothing": gen.smoothing,
         "holdout_zone": gen.holdout_zone,
         **({"mlp": str(mlp_path)} if mlp_path else {}),
         "seconds": round(time.perf_counter() - t0, 1),

@@ -10,7 +10,7 @@ reach).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +19,7 @@ from tqdm import tqdm
 from affectmotion.affect import ZONES, levels_of, zone_code
 from affectmotion.errors import ConfigError
 from affectmotion.evaluate import metrics as M
+from affectmotion.evaluate import smoothness as S
 from affectmotion.evaluate.body import Body
 from affectmotion.evaluate.features import FEATURE_NAMES
 from affectmotion.evaluate.recogniser import (
@@ -201,6 +202,37 @@ def _skating(skate: Sequence[M.FootSkate]) -> dict[str, float]:
     }
 
 
+def _clip_skating(body: Body) -> M.FootSkate:
+    """A clip's foot skating, worked out once per body."""
+    return body.cached("foot_skating", lambda: M.foot_skating(body))
+
+
+def _motion_quality(cand: Sequence[Body], rec: Sequence[Body]) -> dict[str, float]:
+    """Jerk, jerk ratio, skating ratio and stalled share of clips ``cand`` against the
+    recordings ``rec`` of the same zone (:mod:`~affectmotion.evaluate.smoothness`)."""
+    skate = float(np.mean([_clip_skating(b).ratio for b in cand]))
+    rec_skate = float(np.mean([_clip_skating(b).ratio for b in rec]))
+    return {
+        "jerk": S.mean_jerk(cand),
+        "jerk_ratio": S.ratio(S.mean_jerk(cand), S.mean_jerk(rec)),
+        "skating_ratio": S.ratio(skate, rec_skate),
+        "stalled_share": S.stalled_share(cand, S.mean_joint_speed(rec)),
+        "joint_speed_ratio": S.ratio(S.mean_joint_speed(cand), S.mean_joint_speed(rec)),
+    }
+
+
+def _overall_motion_quality(per_zone: Mapping[str, Mapping]) -> dict[str, float]:
+    """Mean and worst of the zones' motion-quality ratios (zones with recordings only; the
+    callers replace the mean skating ratio with the pooled one)."""
+    zones = [e for e in per_zone.values() if "jerk_ratio" in e]
+    out: dict[str, float] = {"zones": float(len(zones))}
+    for key in ("jerk_ratio", "skating_ratio", "stalled_share", "joint_speed_ratio"):
+        vals = [float(e[key]) for e in zones if np.isfinite(e[key])]
+        out[key] = float(np.mean(vals)) if vals else float("nan")
+        out[f"{key}_max"] = float(np.max(vals)) if vals else float("nan")
+    return out
+
+
 def _fig7(true: np.ndarray, pred: np.ndarray) -> dict[str, list[dict]]:
     """Mean recognised value (95% CI) per commanded level, per dimension."""
     out: dict[str, list[dict]] = {}
@@ -244,7 +276,7 @@ def score_clips(
     levels = proba.argmax(axis=2) - 1
     pred_zones = [zone_code(*lv) for lv in levels]
     skate = [
-        M.foot_skating(b)
+        _clip_skating(b)
         for b in tqdm(cand.bodies, f"{name}: foot skating", disable=not progress, leave=False)
     ]
     cw = _Windows.of(cand)
@@ -332,10 +364,20 @@ def score_clips(
                 mw[dim] = M.mann_whitney_u(rec_pred[rz, d], values[cz, d]).to_dict()
             entry["mann_whitney"] = mw
             entry.update(_quality(ref, cw.clips(cz), rw.clips(rz), rng))
+            entry.update(_motion_quality([cand.bodies[c] for c in cz], [rec.bodies[c] for c in rz]))
         else:
             entry["note"] = "no recording of this zone: only the recognised affect is scored"
         per_zone[zone] = entry
     result["per_zone"] = per_zone
+    if labelled.any():
+        mq = _overall_motion_quality(per_zone)
+        if use:  # skating pooled over the zones: one zone's recordings rarely skate at all
+            mq["skating_ratio"] = _motion_quality(
+                [cand.bodies[c] for c in use], [rec.bodies[c] for c in rz_all]
+            )["skating_ratio"]
+        result["motion_quality"] = mq
+    else:  # unlabelled clips: against all the recordings
+        result["motion_quality"] = _motion_quality(cand.bodies, rec.bodies)
     return result
 
 
@@ -348,7 +390,7 @@ def score_recorded(ref: Reference, rng: np.random.Generator) -> dict[str, object
     values = ref.held.clip_values[order]
     levels = ref.held.clip_levels[order]
     pred_zones = [zone_code(*lv) for lv in levels]
-    skate = [M.foot_skating(b) for b in rec.bodies]
+    skate = [_clip_skating(b) for b in rec.bodies]
     zc = ref.z(rec.x)
     clip_feat = _clip_means(rec, zc)
     rw = _Windows.of(rec)
@@ -381,9 +423,15 @@ def score_recorded(ref: Reference, rng: np.random.Generator) -> dict[str, object
             halves_a += a
             halves_b += b
             entry.update(_quality(ref, rw.clips(a), rw.clips(b), rng))
+            entry.update(_motion_quality([rec.bodies[c] for c in a], [rec.bodies[c] for c in b]))
             entry["split"] = f"{len(a)} vs {len(b)} clips (takes split in halves)"
         per_zone[zone] = entry
     result["per_zone"] = per_zone
+    result["motion_quality"] = _overall_motion_quality(per_zone)
     if halves_a and halves_b:
+        pooled = _motion_quality(
+            [rec.bodies[c] for c in halves_a], [rec.bodies[c] for c in halves_b]
+        )
+        result["motion_quality"]["skating_ratio"] = pooled["skating_ratio"]
         result["overall"] = _quality(ref, rw.clips(halves_a), rw.clips(halves_b), rng)
     return result

@@ -1,5 +1,6 @@
-"""Writing generated motion: BVH (the training skeleton, at the model's fps), position CSV (the
-MoDa layout) and NPY (the raw model rows).
+"""Writing generated motion: BVH (the training skeleton, at the model's fps), glTF 2.0 (``.glb``
+/ ``.gltf``: that skeleton skinned and animated, :mod:`affectmotion.mocap.gltf`), position CSV
+(the MoDa layout) and NPY (the raw model rows).
 
 A position CSV travels with its ``.skel`` (written once beside it, ``OUT.skel``) and a JSON
 sidecar (``OUT.csv.json``: the frame rate, frames, that skeleton), so ``render``, ``data check``
@@ -45,7 +46,8 @@ from affectmotion.mocap.skeleton import Motion
 from affectmotion.model.checkpoint import Checkpoint
 from affectmotion.representation.root import RootStart
 
-FORMATS = {"bvh": ".bvh", "csv": ".csv", "npy": ".npy"}
+FORMATS = {"bvh": ".bvh", "csv": ".csv", "npy": ".npy", "glb": ".glb", "gltf": ".gltf"}
+ROTATION_FORMATS = ("bvh", "glb", "gltf")  # what only a rotation (BVH) model can write
 
 
 def rows_to_motion(
@@ -136,19 +138,25 @@ def write_motion(
     path: str | Path, motion: Motion | PointMotion, fmt: str, layout: str = "standard"
 ) -> Path:
     """Write one motion as ``bvh`` (BVH models only; channel ``layout`` ``'standard'`` or
-    ``'source'``) or ``csv`` (world positions, MoDa layout)."""
+    ``'source'``), ``glb`` / ``gltf`` (BVH models only: a skinned glTF 2.0 skeleton in that
+    layout, :func:`~affectmotion.mocap.gltf.write_gltf`) or ``csv`` (world positions, MoDa
+    layout)."""
     if layout not in LAYOUTS:
         raise ConfigError(f"unknown BVH layout {layout!r}: use one of {', '.join(LAYOUTS)}")
+    if fmt in ROTATION_FORMATS and not isinstance(motion, Motion):
+        raise ConfigError(
+            f"{path}: this model generates joint positions, not rotations: "
+            "use --format csv (or npy)"
+        )
     if fmt == "bvh":
-        if not isinstance(motion, Motion):
-            raise ConfigError(
-                f"{path}: this model generates joint positions, not rotations: "
-                "use --format csv (or npy)"
-            )
         return write_bvh(path, apply_layout(motion, layout))
+    if fmt in ("glb", "gltf"):
+        from affectmotion.mocap.gltf import write_gltf  # pygltflib only when writing glTF
+
+        return write_gltf(path, motion, layout=layout)
     if fmt == "csv":
         return write_position_csv(path, point_motion(motion))
-    raise ValueError(f"{path}: write_motion writes bvh or csv, not {fmt!r}")
+    raise ValueError(f"{path}: write_motion writes bvh, glb, gltf or csv, not {fmt!r}")
 
 
 def reference_bone_lengths(checkpoint: Checkpoint) -> np.ndarray | None:
