@@ -70,14 +70,22 @@ def test_model_mode_is_repeatable(tiny_model, tmp_path, data_root):
     a, b = _report(tmp_path / "a"), _report(tmp_path / "b")
     assert a == b
     names = [s["name"] for s in a["sets"]]
-    assert names == ["recorded (held-out)", "generated", "repeat-last", "linear-ar"]
-    gen = a["sets"][1]
+    assert names == [
+        "recorded (held-out)", "generated", "generated (paper frames)", "repeat-last", "linear-ar"
+    ]  # fmt: skip
+    gen, paper, still = a["sets"][1], a["sets"][2], a["sets"][3]
     assert sum(e.get("n_clips", 0) + e.get("diverged", 0) for e in gen["per_zone"].values()) == 18
-    assert set(gen["per_zone"]) == set(a["sets"][2]["per_zone"])  # every zone, HVLA included
+    assert set(gen["per_zone"]) == set(still["per_zone"])  # every zone, HVLA included
     assert "HVLA" in gen["per_zone"]
     assert len(a["transitions"]) == 4 and all(t["response"] for t in a["transitions"])
-    # the repeat-last baseline glides in a frozen pose: its feet skate
-    assert a["sets"][2]["foot_skating"]["ratio"] > 0.3
+    # the repeat-last baseline glides in a frozen pose: its feet skate, it has no jerk, it stalls
+    assert still["foot_skating"]["ratio"] > 0.3
+    assert still["motion_quality"]["jerk_ratio"] < 0.05
+    assert still["motion_quality"]["stalled_share"] > 0.3
+    # the same draws unsmoothed (the paper's frames) jitter more than the smoothed set
+    assert paper["motion_quality"]["jerk_ratio"] > gen["motion_quality"]["jerk_ratio"]
+    assert all("jerk_ratio" in e for z, e in gen["per_zone"].items() if z != "HVLA")
+    assert a["meta"]["smoothing"] == "zero-phase"
     recognised = {c["name"]: c["recognised"] for c in gen["clips"]}
     assert len({tuple(v) for v in recognised.values()}) == len(recognised)  # streams differ
 
@@ -136,6 +144,7 @@ def test_crbm_baseline_is_trained_saved_and_reused(tiny_model, tmp_path, data_ro
 
     common = ["evaluate", "--model", str(tiny_model), "--data", str(data_root), "--quiet"]
     common += ["--clips-per-zone", "1", "--seconds", "3", "--transitions", "0", "--gibbs", "2"]
+    common += ["--no-paper-frames"]
     out = tmp_path / "a"
     assert main([*common, "--baselines", "crbm", "--crbm-epochs", "1", "--out", str(out)]) == 0
     crbm = load_checkpoint(out / "crbm.npz")

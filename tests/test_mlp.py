@@ -93,11 +93,13 @@ def test_checkpoint_round_trip_gives_identical_predictions(trained, subset):
 
 def test_generates_through_the_sampler_like_its_own_roll_out(trained):
     mlp, _ = trained
-    gen = generate(mlp, constant(0.5, 0.5), n_frames=40, count=3, rng=7, guard=None)
+    gen = generate(mlp, constant(0.5, 0.5), n_frames=40, count=3, rng=7, guard=None, smoothing=None)
     assert gen.rows.shape == (3, 40, mlp.model.n_visible) and np.all(np.isfinite(gen.rows))
     own = mlp.model.generate(gen.seed_rows, mlp.encode_context(gen.context))
     np.testing.assert_allclose(gen.rows, own, atol=1e-5)
-    again = generate(mlp, constant(0.5, 0.5), n_frames=40, count=3, rng=7, guard=None)
+    again = generate(
+        mlp, constant(0.5, 0.5), n_frames=40, count=3, rng=7, guard=None, smoothing=None
+    )
     np.testing.assert_array_equal(gen.rows, again.rows)  # deterministic from its seed windows
     guarded = Sampler.for_checkpoint(mlp)  # the default range guard applies as for the FCRBM
     assert guarded.bounds is not None and guarded.n_hidden == 0
@@ -108,12 +110,14 @@ def test_evaluate_lists_it_with_every_measure(trained, tmp_path, data_root, caps
     out = tmp_path / "ev"
     argv = ["evaluate", "--model", "bandai-walk", "--data", str(data_root), "--quiet"]
     argv += ["--clips-per-zone", "2", "--seconds", "3", "--transitions", "0", "--gibbs", "2"]
+    argv += ["--no-paper-frames"]
     assert main([*argv, "--baselines", "", "--mlp", str(path), "--out", str(out)]) == 0
     report = json.loads((out / "report.json").read_text())
     sets = {s["name"]: s for s in report["sets"]}
     assert list(sets) == ["recorded (held-out)", "generated", "mlp"]
     for name in ("generated", "mlp"):
-        for key in ("affect", "foot_skating", "diversity", "multimodality", "overall"):
+        for key in ("affect", "foot_skating", "diversity", "multimodality", "overall",
+                    "motion_quality"):  # fmt: skip
             assert sets[name].get(key) is not None, (name, key)
     assert "--mlp" in report["meta"]["command"]
     assert "mlp" in (out / "report.html").read_text(encoding="utf-8")

@@ -144,7 +144,7 @@ def test_a_tempo_model_keeps_its_table_and_scale(tempo_model: Path, data_root: P
 def test_generation_takes_the_tempo_from_the_affect_unless_given(tempo_model: Path) -> None:
     ck = load_checkpoint(tempo_model)
     t = ck.context.implied[TEMPO]
-    gen = generate(ck, transition((-1, -1), (1, 1), 10, 20), 40, rng=3)
+    gen = generate(ck, transition((-1, -1), (1, 1), 10, 20), 40, rng=3, smoothing="causal")
     v, a = gen.context[0, :, 0], gen.context[0, :, 1]
     assert np.allclose(gen.context[0, :, 2], t(v, a), atol=1e-5)
     assert gen.context[0, -1, 2] > gen.context[0, 0, 2]

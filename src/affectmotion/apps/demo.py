@@ -13,6 +13,7 @@ import numpy as np
 
 from affectmotion.affect import PAPER_TRANSITIONS, ZONES, zone_centre
 from affectmotion.apps.render import RenderClip, render_clips, render_strip
+from affectmotion.apps.viewer.assets import motion_entry, page_markup, write_viewer
 from affectmotion.atomic import atomic_write_text, ensure_dir
 from affectmotion.generate import constant, generate, generation_motions, transition, write_motion
 from affectmotion.model.checkpoint import Checkpoint, load_checkpoint
@@ -130,7 +131,10 @@ def write_index(
     sections: list[tuple[str, str, list[tuple[str, Path]]]],
     model: str | Path | None,
 ) -> Path:
-    """A self-explanatory page that shows every render and links every BVH."""
+    """A self-explanatory page that plays every BVH in the 3-D viewer (a static copy in
+    ``viewer/``, which works from ``file://``), shows every render and links every BVH."""
+    bvh = sorted(p.relative_to(out).as_posix() for p in out.rglob("*.bvh"))
+    write_viewer(out / "viewer", [motion_entry(out / b, name=b) for b in bvh])
     parts = [
         "<!doctype html><html lang='en'><head><meta charset='utf-8'>",
         "<title>affectmotion demo</title><style>body{font-family:system-ui,sans-serif;"
@@ -142,6 +146,9 @@ def write_index(
         f"{ckpt.model.config.n_factors} factors, order {ckpt.model.order}). Valence and "
         "arousal are in [-1, 1]; every clip is also written as BVH (opens in Blender and "
         "three.js).</p>",
+        "<h2>Every clip in 3-D</h2><p>Pick a clip under the view; drag to orbit, wheel to zoom, "
+        "right-drag to pan.</p>",
+        page_markup("viewer/"),
     ]
     for title, text, items in sections:
         parts.append(f"<h2>{html.escape(title)}</h2><p>{html.escape(text)}</p>")
@@ -151,7 +158,6 @@ def write_index(
                 parts.append(f"<video src='{rel}' controls loop muted autoplay></video>")
             else:
                 parts.append(f"<img src='{rel}' alt='{rel}'>")
-    bvh = sorted(p.relative_to(out).as_posix() for p in out.rglob("*.bvh"))
     parts.append("<h2>BVH files</h2><ul>")
     parts += [f"<li><a href='{html.escape(b)}'>{html.escape(b)}</a></li>" for b in bvh]
     parts.append(

@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "affectmotion.cli.generate",
     "affectmotion.cli.render",
     "affectmotion.cli.serve",
+    "affectmotion.cli.view",
     "affectmotion.cli.evaluate",
     "affectmotion.cli.study",
     "affectmotion.cli.demo",

@@ -8,6 +8,8 @@
   const HEADER_BYTES = 16;
   const RING = 600; // frames kept in window.__frames
   const SEND_INTERVAL_MS = 33; // at most ~30 affect messages per second
+  const YAW0 = 40 * Math.PI / 180, PITCH0 = 12 * Math.PI / 180; // the camera's start angles
+  const ZOOM_MIN = 0.25, ZOOM_MAX = 4; // camera distance, times the framing distance
 
   // Circumplex words, angle in degrees counter-clockwise from +valence.
   const WORDS = [
@@ -35,7 +37,7 @@
     file: null, // {info, pos: Float32Array, frames, fps, start}
     recv: [], // arrival times for the frame-rate readout
     draws: [],
-    cam: { yaw: 40 * Math.PI / 180, pitch: 12 * Math.PI / 180, tx: null, tz: null, px: 0, pz: 0, facing: 0 },
+    cam: { yaw: YAW0, pitch: PITCH0, zoom: 1, tx: null, tz: null, px: 0, pz: 0, facing: 0 },
     drag: null,
   };
 
@@ -362,7 +364,7 @@
     const target = [cam.tx, fig.ground + 0.5 * H, cam.tz];
     const fov = 34 * Math.PI / 180;
     const focal = 0.5 * view.height / Math.tan(fov / 2);
-    const dist = H * focal / (0.6 * view.height);
+    const dist = H * focal / (0.6 * view.height) * cam.zoom;
     const yaw = cam.yaw + cam.facing;
     const dir = [Math.sin(yaw) * Math.cos(cam.pitch), Math.sin(cam.pitch),
       Math.cos(yaw) * Math.cos(cam.pitch)];
@@ -511,7 +513,7 @@
     }
   }
 
-  // camera orbit by dragging on the view
+  // camera orbit by dragging on the view (the angle is kept relative to the walking direction)
   view.addEventListener("pointerdown", (ev) => {
     view.setPointerCapture(ev.pointerId);
     state.drag = { x: ev.clientX, y: ev.clientY, yaw: state.cam.yaw, pitch: state.cam.pitch };
@@ -522,6 +524,15 @@
     state.cam.pitch = Math.max(0.02, Math.min(1.2, state.drag.pitch + (ev.clientY - state.drag.y) * 0.01));
   });
   view.addEventListener("pointerup", () => { state.drag = null; });
+  // zoom with the wheel (or a touchpad pinch), reset the view with a double click
+  view.addEventListener("wheel", (ev) => {
+    ev.preventDefault();
+    const z = state.cam.zoom * Math.exp(ev.deltaY * 0.0015);
+    state.cam.zoom = Math.max(ZOOM_MIN, Math.min(ZOOM_MAX, z));
+  }, { passive: false });
+  view.addEventListener("dblclick", () => {
+    Object.assign(state.cam, { yaw: YAW0, pitch: PITCH0, zoom: 1 });
+  });
 
   // ---------------------------------------------------------------- readouts
   function rate(times, now) {
