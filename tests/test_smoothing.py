@@ -44,7 +44,7 @@ def test_zero_phase_has_no_delay_and_causal_about_one_frame() -> None:
         ref = clean[0, 6:, 0]
         errs = [np.abs(out - ref[60 - k : len(ref) - 60 - k]).mean() for k in range(4)]
         assert int(np.argmin(errs)) == want
-    assert Smoothing("causal").latency_frames(FPS) == pytest.approx(1.125, abs=0.01)
+    assert Smoothing("causal").latency_frames(FPS) == pytest.approx(1.228, abs=0.01)
     assert Smoothing("zero-phase").latency_frames(FPS) == 0.0
 
 

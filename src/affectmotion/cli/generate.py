@@ -315,8 +315,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--smoothing",
         choices=SMOOTHING_KINDS,
         default="zero-phase",
-        help="output low-pass: zero-phase (default, 8 Hz Butterworth run both ways, no delay), "
-        "causal (6 Hz, what a live agent shows) or none (the model's frames as they are)",
+        help="output low-pass: zero-phase (default, 7 Hz Butterworth run both ways, no delay), "
+        "causal (5.5 Hz, what a live agent shows) or none (the model's frames as they are)",
     )
     p.add_argument(
         "--paper",

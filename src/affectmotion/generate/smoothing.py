@@ -8,11 +8,11 @@ chains cut it by at most 40%, measured in the model card). Walking lives below ~
 second-order Butterworth low-pass on the model rows removes the noise and keeps the gait:
 
 - ``zero-phase`` (offline clips, :func:`smooth_rows`): the filter run forwards and backwards
-  (``scipy.signal.filtfilt``, 8 Hz at 30 fps), no delay; the stream's seed rows go in front so
+  (``scipy.signal.filtfilt``, 7 Hz at 30 fps), no delay; the stream's seed rows go in front so
   the first frames join the seed without a step.
 - ``causal`` (live agents and, for the same frames, ``generate``): the same filter forwards
-  only (:class:`CausalFilter`, 6 Hz at 30 fps), no look-ahead; its group delay is
-  ``sqrt(2) / (2 pi fc)`` = 38 ms, about 1.1 frames at 30 fps, for slow movements.
+  only (:class:`CausalFilter`, 5.5 Hz at 30 fps), no look-ahead; its group delay is
+  ``sqrt(2) / (2 pi fc)`` = 41 ms, about 1.2 frames at 30 fps, for slow movements.
 - ``none``: the model's frames as they are (the paper's procedure).
 
 Only the output is smoothed: the model is always conditioned on its own raw frames, so the
@@ -31,7 +31,7 @@ from affectmotion.errors import ConfigError
 
 KINDS = ("zero-phase", "causal", "none")
 #: default cutoff (Hz) of each kind; chosen on the jerk ratio (model card, "Smoothing")
-DEFAULT_CUTOFF = {"zero-phase": 8.0, "causal": 6.0}
+DEFAULT_CUTOFF = {"zero-phase": 7.0, "causal": 5.5}
 _F32 = np.float32
 
 
