@@ -9,9 +9,12 @@ transitions.
     python benchmarks/bench_generate.py all --model M
 
 ``speed`` times the paper's sizes (D=66 for Bandai, H=400, F=300, N=6, 30 Gibbs steps; random
-weights unless ``--model``) for one stream (frames/s, latency per step) and crowds of 1, 16, 128
-and 512 agents (total frames/s), each against the plain NumPy loop over the model's equations in
-the same run; then ``Crowd.step`` with its decoded poses (the shipped model unless ``--model``).
+weights unless ``--model``) for one stream and crowds of 16, 128 and 512 agents in their own
+states (changing every frame) and in one state (total frames/s, latency per step), each against
+the plain reference ``../shared/bench/naive_fcrbm.py gen --streams B`` (``--reference``; the
+paper's equations in NumPy) in the same process, ``--rounds`` interleaved rounds, with the
+speed-up; then ``Crowd.step`` with its decoded poses, as they are and with planted feet, beside
+the model's rows alone (the shipped model unless ``--model``).
 The other checks need a trained checkpoint; the training reference (joint ranges,
 speeds, pose variance, largest frame-to-frame change) comes from the checkpoint's training clips.
 ``stability --streams K`` runs K streams per state, each seeded from its own pick of the
@@ -19,9 +22,9 @@ nearest zone's windows, and names the seeds of those that fail (a model can carr
 posture from its seed for ever). ``transitions`` takes the new state's speed band from 4
 streams of it, since a state whose takes differ (NVLA's tired and exhausted walks) has no one
 stream's pace.
-``--threads N`` sets the BLAS thread count before NumPy loads (on a shared 2-core machine,
-multi-threaded BLAS spins against the other processes: 1 thread is usually fastest). Times are
-wall-clock seconds unless ``--cpu-time``.
+``--threads N`` sets the BLAS thread count of both sides before NumPy loads (on a shared 2-core
+machine, multi-threaded BLAS spins against the other processes: 1 thread is usually fastest).
+Times are wall-clock seconds unless ``--cpu-time``.
 """
 
 from __future__ import annotations
@@ -30,7 +33,15 @@ import argparse
 import os
 import sys
 
-from _common import WALL, add_clock_option, clock_of
+from _common import (
+    WALL,
+    add_clock_option,
+    add_reference_option,
+    clock_of,
+    load_reference,
+    ratio_line,
+    reference_path,
+)
 
 
 def _args() -> argparse.Namespace:
@@ -41,10 +52,14 @@ def _args() -> argparse.Namespace:
     p.add_argument("--frames", type=int, default=18000, help="frames per stability run")
     p.add_argument("--streams", type=int, default=1, help="stability streams per state")
     p.add_argument("--threads", type=int, default=None, help="BLAS threads (set before NumPy)")
-    p.add_argument("--seconds", type=float, default=3.0, help="time per speed measurement")
+    p.add_argument("--seconds", type=float, default=1.0, help="time per speed measurement")
+    p.add_argument("--rounds", type=int, default=3, help="interleaved rounds of each speed figure")
+    add_reference_option(p)
     p.add_argument("--seed", type=int, default=0)
     add_clock_option(p)
-    return p.parse_args()
+    args = p.parse_args()
+    args.reference_file = reference_path(args.reference) if args.what in ("speed", "all") else None
+    return args
 
 
 ARGS = _args() if __name__ == "__main__" else None
@@ -86,93 +101,92 @@ def _checkpoint_coding(ckpt):
     return encode
 
 
-def speed(model: FCRBM, seconds: float, seed: int, encode=_paper_coding) -> None:
+def speed(
+    model: FCRBM, seconds: float, seed: int, naive, rounds: int, encode=_paper_coding
+) -> dict:
+    """Frames per second of the project's sampler and of the plain reference (``naive``: the
+    imported naive_fcrbm.py ``gen``), interleaved round by round: one stream, and crowds of B
+    agents in their own states (changing every frame) and in one state."""
     cfg = model.config
     D, H, F, N = cfg.n_visible, cfg.n_hidden, cfg.n_factors, cfg.order
-    print(f"speed: D={D} H={H} F={F} N={N}, 30 Gibbs steps + mean field, float32")
+    print(f"speed: D={D} H={H} F={F} N={N}, 30 Gibbs steps + mean field, float32, {CLOCK.name}")
     print(
         f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'default')}"
-        f", {os.cpu_count()} CPUs"
+        f", {os.cpu_count()} CPUs; reference: {ARGS.reference_file if ARGS else '?'} gen "
+        f"--dims {D} --gibbs 30 --streams B; {rounds} interleaved rounds of {seconds:g} s"
     )
     rng = np.random.default_rng(seed)
     sampler = Sampler(model, n_gibbs=30)
     past1 = rng.standard_normal((1, N, D)).astype(np.float32)
-    z1 = encode(np.float32([[0.5, 1.0]]))
-
-    # one stream
-    st = sampler.streams(past1, stream_rngs(seed, 1))
-    lat = np.array(CLOCK.calls(lambda: st.step(z1), seconds))
-    rngs = stream_rngs(seed, 1)
-    past = past1.reshape(1, -1).copy()
-    plain_sampler = Sampler(model, n_gibbs=30, fast=False)  # the model's plain kernel
-
-    def plain_one() -> None:
-        v = plain_sampler.step(past, z1, rngs)
-        past[:, :-D] = past[:, D:]
-        past[:, -D:] = v
-
-    plain = np.array(CLOCK.calls(plain_one, seconds))
-    print("  (frames/s from the mean step time, and in brackets from the median: the median is")
-    print("   what the machine does when no other process takes the CPU away)")
-    print(
-        f"  one stream:  {1 / lat.mean():8.0f} [{1 / np.median(lat):6.0f}] frames/s  latency "
-        "per step mean "
-        f"{lat.mean() * 1e6:6.0f} us, median {np.median(lat) * 1e6:6.0f} us, "
-        f"p99 {np.percentile(lat, 99) * 1e6:6.0f} us"
-    )
-    print(
-        f"  plain loop:  {1 / plain.mean():8.0f} [{1 / np.median(plain):6.0f}] frames/s  latency "
-        f"per step mean {plain.mean() * 1e6:6.0f} us, median {np.median(plain) * 1e6:6.0f} us "
-        f"(speed-up {np.median(plain) / np.median(lat):.1f}x)"
-    )
-
-    # crowds: every agent in its own state (changing every frame) and all in one state
-    print("  crowd (total frames/s of model rows):")
+    out: dict = {}
+    print("  (frames/s of model rows, each side's median over rounds (best); ratio = speed-up)")
     for B in (1, 16, 128, 512):
-        _crowd(model, sampler, np.repeat(past1, B, axis=0), rng, seconds, seed, encode)
+        pastB = np.repeat(past1, B, axis=0)
+        zB = encode(rng.uniform(-1.5, 1.5, size=(B, 2)).astype(np.float32))
+        own = sampler.streams(pastB, stream_rngs(seed, B))
+        one = sampler.streams(pastB, stream_rngs(seed, B))
+        own.step(zB), one.step(zB[0])  # warm: caches, and numba's loop loaded where installed
+        ours, shared, ref, lat = [], [], [], []
+        for _ in range(rounds):
+            t = np.array(CLOCK.calls(lambda st=own, z=zB: st.step(z), seconds, 2))
+            ours.append(B / t.mean())
+            lat.extend(t)
+            t = np.array(CLOCK.calls(lambda st=one, z=zB[0]: st.step(z), seconds, 2))
+            shared.append(B / t.mean())
+            ref.append(_reference_fps(naive, D, B, seconds))
+        lat = np.array(lat)
+        label = "one stream" if B == 1 else f"{B:4d} agents, own states"
+        print("  " + ratio_line(label, ours, ref, "frames/s"))
+        if B > 1:
+            print("  " + ratio_line(f"{B:4d} agents, one state", shared, ref, "frames/s"))
+        print(
+            f"      latency per step median {np.median(lat) * 1e3:.3f} ms, p99 "
+            f"{np.percentile(lat, 99) * 1e3:.3f} ms ({B / np.median(lat) / 30:.0f} agents in "
+            "real time at 30 fps)"
+        )
+        out[B] = {"own": ours, "one": shared, "reference": ref}
+    return out
 
 
-def _crowd(model, sampler, pastB, rng, seconds: float, seed: int, encode) -> None:
-    B, D = len(pastB), model.config.n_visible
-    zB = encode(rng.uniform(-1.5, 1.5, size=(B, 2)).astype(np.float32))
-    st = sampler.streams(pastB, stream_rngs(seed, B))
-    per = np.array(CLOCK.calls(lambda: st.step(zB), seconds, 2))
-    shared = np.array(CLOCK.calls(lambda: st.step(zB[0]), seconds, 2))
-    rngsB = stream_rngs(seed, B)
-    pB = pastB.reshape(B, -1).copy()
-    plain_sampler = Sampler(model, n_gibbs=30, fast=False)
-
-    def plain() -> None:
-        v = plain_sampler.step(pB, zB, rngsB)
-        pB[:, :-D] = pB[:, D:]
-        pB[:, -D:] = v
-
-    pl = np.array(CLOCK.calls(plain, seconds, 2))
-    med = np.median(per)
-    print(
-        f"    {B:4d} agents: own states {B / per.mean():6.0f} [{B / med:6.0f}]  one state "
-        f"{B / shared.mean():6.0f} [{B / np.median(shared):6.0f}]  plain loop "
-        f"{B / pl.mean():6.0f} [{B / np.median(pl):6.0f}]  (median step {med * 1e3:7.2f} ms: "
-        f"{B / med / 30:5.0f} agents in real time at 30 fps)"
-    )
+def _reference_fps(naive, D: int, B: int, seconds: float) -> float:
+    """The reference's frames per second with B streams, over about ``seconds`` (its own
+    wall-clock figure; on the CPU clock the whole call is timed)."""
+    rate = naive.gen(2, D, 30, B)  # a short run to size the measured one
+    frames = max(2, round(seconds * rate / B))
+    if CLOCK.name == "wall clock":
+        return float(naive.gen(frames, D, 30, B))
+    return frames * B / CLOCK.time(lambda: naive.gen(frames, D, 30, B))
 
 
 def pose_speed(ckpt, seconds: float, seed: int) -> None:
     """What a game loop gets: ``Crowd.step`` (model rows and decoded poses: rotations,
-    quaternions, Euler channels, root transform, world positions) of a trained checkpoint."""
+    quaternions, Euler channels, root transform, world positions) of a trained checkpoint,
+    decoded as they are (``feet=False``) and with planted feet (the default), beside
+    ``Crowd.step_rows`` (the model's rows alone) of the same crowd."""
     from affectmotion.generate.agent import Crowd
 
-    print("  crowd with poses (Crowd.step: rows + rotations, channels, root, positions):")
+    print(
+        "  crowd with poses (Crowd.step: rows + rotations, channels, root, positions; median "
+        "step, and as a multiple of the model's rows alone):"
+    )
     rng = np.random.default_rng(seed)
     for B in (1, 16, 128, 512):
-        crowd = Crowd(ckpt, B, rng=seed)
         state = rng.uniform(-1.5, 1.5, size=(B, 2))
         v, a = state[:, 0], state[:, 1]
-        t = np.array(CLOCK.calls(lambda c=crowd, v=v, a=a: c.step(v, a), seconds, 2))
-        med = np.median(t)
+        values = np.stack([v, a], axis=1)
+        times = {}
+        for feet in (False, True):
+            crowd = Crowd(ckpt, B, rng=seed, feet=feet)
+            crowd.step(v, a)  # seeded
+            t = CLOCK.calls(lambda c=crowd, v=v, a=a: c.step(v, a), seconds, 2)
+            times[feet] = float(np.median(t))
+        r = np.median(CLOCK.calls(lambda c=crowd, x=values: c.step_rows(x), seconds, 2))
+        plain, planted = times[False], times[True]
         print(
-            f"    {B:4d} agents: {B / t.mean():6.0f} [{B / med:6.0f}] frames/s  (median step "
-            f"{med * 1e3:7.2f} ms: {B / med / 30:5.0f} agents in real time at 30 fps)"
+            f"    {B:4d} agents: rows {r * 1e3:7.2f} ms | decoded {plain * 1e3:7.2f} ms "
+            f"({plain / r:4.2f}x, {B / plain:6.0f} frames/s) | with planted feet "
+            f"{planted * 1e3:7.2f} ms ({planted / r:4.2f}x, {B / planted:6.0f} frames/s, "
+            f"{B / planted / 30:5.0f} agents in real time at 30 fps)"
         )
 
 
@@ -413,10 +427,12 @@ def main() -> int:
     assert args is not None
     if args.what == "speed":
         ckpt = load_checkpoint(args.model or default_model_path())
+        naive = load_reference(args.reference_file)
         if args.model:
-            speed(ckpt.model, args.seconds, args.seed, _checkpoint_coding(ckpt))
+            encode = _checkpoint_coding(ckpt)
+            speed(ckpt.model, args.seconds, args.seed, naive, args.rounds, encode)
         else:
-            speed(paper_model(args.seed), args.seconds, args.seed)
+            speed(paper_model(args.seed), args.seconds, args.seed, naive, args.rounds)
         pose_speed(ckpt, args.seconds, args.seed)
         return 0
     if not args.model:
@@ -425,7 +441,8 @@ def main() -> int:
     ckpt = load_checkpoint(args.model)
     print(f"model {args.model}: {ckpt.model.config.to_dict()}, {len(ckpt.history)} epochs")
     if args.what in ("speed", "all"):
-        speed(paper_model(args.seed), args.seconds, args.seed)
+        naive = load_reference(args.reference_file)
+        speed(paper_model(args.seed), args.seconds, args.seed, naive, args.rounds)
     results = {}
     needs_ref = args.what not in ("control", "tempo")
     motions = training_motions(ckpt, args.data) if needs_ref else []

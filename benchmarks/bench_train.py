@@ -2,12 +2,14 @@
 
     python benchmarks/bench_train.py [--data DIR] [--quality-epochs 200] [--json out.json]
 
-1. Throughput (s/epoch, frames/s) for CD-1 and CD-10 on bandai-walk's training rows (D from
-   the corpus, H=400, F=300, N=6, batch 100): affectmotion's FCRBM (NumPy float32, and PyTorch
-   on the CPU if installed) and ``PlainFCRBM`` below, a straightforward transcription of the
-   equations (every conditional and statistic computed from scratch, as in a first
-   implementation) in the same float32 with the same random draws. Both are checked to
-   compute the same update before timing.
+1. Throughput (microseconds per training frame) for CD-1 and CD-10 on bandai-walk's training
+   rows (D from the corpus, H=400, F=300, N=6, batch 100): affectmotion's FCRBM (NumPy float32)
+   against the plain reference ``../shared/bench/naive_fcrbm.py`` (``--reference``; the paper's
+   equations in NumPy, each product once per batch) in the same process, interleaved round by
+   round, and the ratio project / reference; then the torch backend (``--device``, default
+   the CPU when PyTorch is installed). Before timing, the project's update is checked against
+   ``PlainFCRBM`` below, a straightforward transcription of the equations in the same float32
+   with the same random draws.
 2. Peak memory of one epoch (tracemalloc) for both, and for orders N = 3, 6, 12.
 3. Cost against corpus size: 10k, 20k, 40k frames.
 4. Quality on bandai-walk's held-out clips: one-step error and a 300-frame free run from the
@@ -17,7 +19,8 @@
    a trained checkpoint instead (its representation and held-out clips), next to the baselines.
 
 Times are wall-clock seconds unless ``--cpu-time``; on a shared machine they are noisy, so
-each figure is the best of ``--repeats`` runs.
+the throughput gives each side's median and best of ``--repeats`` interleaved rounds, the other
+figures the best of ``--repeats`` runs. ``OPENBLAS_NUM_THREADS`` applies to both sides.
 """
 
 from __future__ import annotations
@@ -34,9 +37,19 @@ from pathlib import Path
 
 import numpy as np
 
-from _common import Clock, add_clock_option, clock_of
+from _common import (
+    Clock,
+    add_clock_option,
+    add_reference_option,
+    clock_of,
+    load_reference,
+    ratio_line,
+    reference_path,
+)
+from _plain import PlainFCRBM
 from affectmotion.affect import ContextCoding
 from affectmotion.corpus import load_corpus
+from affectmotion.errors import ConfigError
 from affectmotion.model import CRBM, CRBMConfig, LinearAR, RepeatLast
 from affectmotion.model.backend import get_backend, torch_available
 from affectmotion.model.fcrbm import FCRBM, FCRBMConfig
@@ -45,76 +58,6 @@ from affectmotion.training.dataset import prepare_data
 from affectmotion.training.trainer import one_step_error, repeat_last_error
 
 H, F, N, BATCH = 400, 300, 6, 100
-
-
-# -- the plain baseline --------------------------------------------------------------------
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
-
-
-class PlainFCRBM:
-    """The FCRBM written straightforwardly: each conditional recomputes the dynamic biases, the
-    positive and negative statistics are computed separately, each from scratch."""
-
-    AUTOREGRESSIVE = ("Ap", "Av")
-    BIASES = ("a", "b")
-
-    def __init__(self, params: dict[str, np.ndarray]) -> None:
-        self.params = {k: np.array(v, dtype=np.float32) for k, v in params.items()}
-
-    def hidden_probs(self, v, p, z):
-        P = self.params
-        yF = z @ P["Wy"]
-        b_hat = P["b"] + ((p @ P["Bp"]) * yF) @ P["Bh"].T
-        return _sigmoid(b_hat + ((v @ P["Wv"]) * yF) @ P["Wh"].T)
-
-    def visible_mean(self, h, p, z):
-        P = self.params
-        yF = z @ P["Wy"]
-        a_hat = P["a"] + ((p @ P["Ap"]) * yF) @ P["Av"].T
-        return a_hat + ((h @ P["Wh"]) * yF) @ P["Wv"].T
-
-    def statistics(self, v, h, p, z):
-        P = self.params
-        yF = z @ P["Wy"]
-        pA, pB = p @ P["Ap"], p @ P["Bp"]
-        d = v - (P["a"] + (pA * yF) @ P["Av"].T)
-        vF, hF = v @ P["Wv"], h @ P["Wh"]
-        return {
-            "Wv": v.T @ (hF * yF),
-            "Wh": h.T @ (vF * yF),
-            "Wy": z.T @ (vF * hF + (d @ P["Av"]) * pA + (h @ P["Bh"]) * pB),
-            "Av": d.T @ (pA * yF),
-            "Ap": p.T @ ((d @ P["Av"]) * yF),
-            "Bh": h.T @ (pB * yF),
-            "Bp": p.T @ ((h @ P["Bh"]) * yF),
-            "a": d.sum(0),
-            "b": h.sum(0),
-        }
-
-    def cd(self, v, p, z, rng, k):
-        u = rng.random((k, len(v), self.params["b"].shape[0]), dtype=np.float32)
-        h0 = self.hidden_probs(v, p, z)
-        pos = self.statistics(v, h0, p, z)
-        h = h0
-        for step in range(k):
-            vk = self.visible_mean((h > u[step]).astype(np.float32), p, z)
-            h = self.hidden_probs(vk, p, z)
-        neg = self.statistics(vk, h, p, z)
-        return {name: pos[name] - neg[name] for name in pos}
-
-    def train_epoch(self, data: TrainingSet, cfg: TrainConfig, rng, epoch: int, vel) -> None:
-        order = data.epoch_order(rng, cfg.balance)
-        mom = cfg.momentum_at(epoch)
-        for s in range(0, len(order), cfg.batch_size):
-            v, p, z = data.batch(order[s : s + cfg.batch_size])
-            p = p + np.float32(cfg.past_noise_std) * rng.standard_normal(p.shape, np.float32)
-            stats = self.cd(v, p, z, rng, cfg.cd_steps)
-            for name, W in self.params.items():
-                lr = cfg.lr_autoregressive if name in self.AUTOREGRESSIVE else cfg.lr
-                wd = 0.0 if name in self.BIASES else cfg.weight_decay
-                vel[name] = mom * vel[name] + lr * (stats[name] / len(v) - wd * W)
-                self.params[name] = W + vel[name]
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -198,10 +141,13 @@ def free_run_report(model, held: TrainingSet, frames: int, rng) -> dict:
 
 
 # -- sections ------------------------------------------------------------------------------
-def throughput(data: TrainingSet, D: int, repeats: int, out: dict, clock: Clock) -> None:
+def throughput(data: TrainingSet, D: int, args, out: dict, clock: Clock, naive) -> None:
+    """The project's epoch against the plain reference's (``naive``: the imported
+    naive_fcrbm.py) per training frame, interleaved round by round in this process."""
+    repeats = args.repeats
     print(f"\n== throughput: D={D} H={H} F={F} N={N} batch={BATCH}, {data.n_frames} frames/epoch")
     mcfg = FCRBMConfig(D, data.coding.n_inputs, H, F, N)
-    # the two implementations compute the same update
+    # the project's update is that of the equations written out plainly (PlainFCRBM)
     cfg = TrainConfig(epochs=1, eval_every=0, checkpoint_every=0, balance=False, cd_steps=2)
     small = subset(data, 1000)
     rng = np.random.default_rng(0)
@@ -214,37 +160,52 @@ def throughput(data: TrainingSet, D: int, repeats: int, out: dict, clock: Clock)
     print(f"fast vs plain weights after one epoch: max |diff| = {diff:.2e}")
     assert diff < 1e-4, "the plain baseline does not compute the same update"
     out["fast_vs_plain_max_weight_diff"] = diff
+    # the reference drops the first N of every 1000 frames: about as many targets as ours
+    ref_frames = math.ceil(data.n_frames * 1000 / (1000 - N))
+    print(
+        f"reference: {args.reference_file} train --frames {ref_frames} --dims {D} --epochs 1 "
+        f"(interleaved, {repeats} rounds, {clock.name})"
+    )
+    backends = []
+    if args.device and args.device != "cpu":
+        try:
+            backends.append((f"torch-{args.device}", get_backend("torch", args.device)))
+        except ConfigError as exc:
+            raise SystemExit(f"--device {args.device}: {exc}") from None
+    elif torch_available() and not args.no_torch:
+        backends.append(("torch-cpu", get_backend("torch", "cpu")))
     rows = []
     for k in (1, 10):
         cfg = TrainConfig(epochs=1, eval_every=0, checkpoint_every=0, balance=False, cd_steps=k)
-        t_fast, t_plain = math.inf, math.inf
+        ours, ref = [], []
         for _ in range(repeats):  # interleaved, so that both see the same machine load
-            t_fast = min(t_fast, clock.time(fast_epoch(mcfg, data, cfg)))
-            t_plain = min(t_plain, clock.time(plain_epoch(mcfg, data, cfg)))
+            ours.append(1e6 * clock.time(fast_epoch(mcfg, data, cfg)) / data.n_frames)
+            ref.append(1e6 * _reference_epoch(naive, ref_frames, D, k, clock))
         rec = {
             "cd_steps": k,
-            "fast_s_per_epoch": t_fast,
-            "plain_s_per_epoch": t_plain,
-            "fast_frames_per_s": data.n_frames / t_fast,
-            "plain_frames_per_s": data.n_frames / t_plain,
-            "ratio": t_fast / t_plain,
+            "project_us_per_frame": ours,
+            "reference_us_per_frame": ref,
+            "project_s_per_epoch": float(np.median(ours)) * data.n_frames / 1e6,
+            "ratio": float(np.median(ours) / np.median(ref)),
         }
-        if torch_available():
-            torch_cpu = get_backend("torch", "cpu")
-            t_torch = clock.best_of(fast_epoch(mcfg, data, cfg, torch_cpu), repeats)
-            rec["torch_cpu_s_per_epoch"] = t_torch
+        print(ratio_line(f"CD-{k:<2d} us/frame", ours, ref, "us/frame"))
+        for name, backend in backends:
+            t = clock.best_of(fast_epoch(mcfg, data, cfg, backend), repeats)
+            rec[f"{name}_s_per_epoch"] = t
+            print(f"       {name}: {t:.2f} s/epoch ({1e6 * t / data.n_frames:.1f} us/frame)")
         rows.append(rec)
-        extra = (
-            f", torch-cpu {rec['torch_cpu_s_per_epoch']:.2f} s"
-            if "torch_cpu_s_per_epoch" in rec
-            else ""
-        )
-        print(
-            f"CD-{k:<2d} fast {t_fast:6.2f} s/epoch ({rec['fast_frames_per_s']:7.0f} frames/s)"
-            f" | plain {t_plain:6.2f} s/epoch ({rec['plain_frames_per_s']:7.0f} frames/s)"
-            f" | ratio {rec['ratio']:.2f}{extra}"
-        )
     out["throughput"] = rows
+
+
+def _reference_epoch(naive, frames: int, D: int, k: int, clock: Clock) -> float:
+    """Seconds per training frame of one epoch of the reference (its own wall-clock timing of
+    the epoch; on the CPU clock the whole call, set-up included)."""
+    if clock.name == "wall clock":
+        spe, n = naive.train(frames, D, 1, k)
+        return spe / n
+    box = {}
+    t = clock.time(lambda: box.setdefault("r", naive.train(frames, D, 1, k)))
+    return t / box["r"][1]
 
 
 def _advanced_rng(mcfg: FCRBMConfig) -> np.random.Generator:
@@ -420,6 +381,14 @@ def main() -> int:
         help="train one FCRBM per noise std on the past (1 = the paper's)",
     )
     ap.add_argument("--no-crbm", action="store_true", help="skip the CRBM baseline")
+    add_reference_option(ap)
+    ap.add_argument(
+        "--device",
+        default=None,
+        help="also time the torch backend on this device (cpu, cuda, cuda:N); by default "
+        "torch on the cpu when PyTorch is installed",
+    )
+    ap.add_argument("--no-torch", action="store_true", help="do not time the torch backend")
     ap.add_argument(
         "--model",
         default=None,
@@ -467,7 +436,8 @@ def main() -> int:
         f"{prep.heldout.n_frames} held-out frames ({clock.now() - t0:.1f} s)"
     )
     if "throughput" not in args.skip:
-        throughput(prep.train, D, args.repeats, out, clock)
+        args.reference_file = reference_path(args.reference)
+        throughput(prep.train, D, args, out, clock, load_reference(args.reference_file))
     if "memory" not in args.skip:
         memory(prep.train, D, out)
     if "scaling" not in args.skip:

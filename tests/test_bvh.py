@@ -170,6 +170,24 @@ def test_forward_kinematics_matches_independent_implementation(data_root, all_bv
     np.testing.assert_allclose(ours, theirs, atol=1e-6)
 
 
+def test_fk_by_depth_is_bit_for_bit_the_joint_by_joint_chain(all_bvh):
+    """World transforms one depth at a time (all its joints in one product) give exactly the
+    numbers of the chain joint by joint (parent's world times the joint's local transform)."""
+    for m in list(all_bvh.values())[::40]:
+        sk = m.skeleton
+        values = m.values[:50]
+        rot_local, trans = sk.local_rotations(values), sk.local_translations(values)
+        rot = np.empty_like(rot_local)
+        pos = np.empty_like(trans)
+        rot[:, 0], pos[:, 0] = rot_local[:, 0], trans[:, 0]
+        for j in range(1, sk.n_joints):
+            p = sk.parents[j]
+            rot[:, j] = rot[:, p] @ rot_local[:, j]
+            pos[:, j] = pos[:, p] + np.einsum("fij,fj->fi", rot[:, p], trans[:, j])
+        got_rot, got_pos = sk.world_transforms(values)
+        assert np.array_equal(got_rot, rot) and np.array_equal(got_pos, pos)
+
+
 def test_fk_is_plausible_walking(all_bvh):
     """Bone lengths are preserved in every frame and feet touch the ground (Y up)."""
     for path, m in list(all_bvh.items())[::25]:

@@ -311,3 +311,65 @@ def test_only_numpy_float32_models_get_the_fast_kernel() -> None:
     m = FCRBM.init(cfg, np.random.default_rng(0))
     assert isinstance(m.sampling_kernel(3, 0.05), FCRBMKernel)
     assert isinstance(m.to(F64).sampling_kernel(3, 0.05), GibbsKernel)
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_cd_update_at_float32_equals_the_plain_equations_in_float64(k: int) -> None:
+    """The trainer's fused CD statistics (float32, through the context-linear matrices) against
+    the equations written out plainly in float64: positive phase at the data's hidden
+    probabilities, a chain of sampled hiddens and mean-field visibles, negative phase at its
+    end (``phase_statistics`` twice), to 1e-5 of each statistic's scale."""
+    cfg = FCRBMConfig(n_visible=20, n_context=2, n_hidden=60, n_factors=40, order=3)
+    assert cfg.n_context * 20 * 60 <= (20 + 60) * 40  # the context-linear path
+    m = FCRBM.init(cfg, np.random.default_rng(0))
+    for name in m.params:
+        m.params[name] *= np.float32(10.0)  # every term matters
+    rng = np.random.default_rng(1)
+    B = 100
+    v = rng.standard_normal((B, 20), dtype=np.float32)
+    p = rng.standard_normal((B, 60), dtype=np.float32)
+    z = (1 + 2 * rng.random((B, 2))).astype(np.float32)
+    res = m.cd_statistics(v, p, z, np.random.default_rng(5), k=k)
+    m64 = m.to(F64)
+    v64, p64, z64 = (x.astype(np.float64) for x in (v, p, z))
+    u = np.random.default_rng(5).random((k, B, 60), dtype=np.float32)
+    c = m64.condition(p64, z64)
+    h0 = m64.hidden_probs(v64, c)
+    h = h0
+    for step in range(k):
+        vk = m64.visible_mean((h > u[step]).astype(np.float64), c)
+        h = m64.hidden_probs(vk, c)
+    pos = m64.phase_statistics(v64, h0, p64, z64)
+    neg = m64.phase_statistics(vk, h, p64, z64)
+    for name in m.params:
+        want = pos[name] - neg[name]
+        assert res.stats[name].dtype == np.float32
+        np.testing.assert_allclose(res.stats[name], want, atol=1e-5 * np.abs(want).max(), rtol=0)
+    np.testing.assert_allclose(res.v_neg, vk, atol=1e-5 * np.abs(vk).max(), rtol=0)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_one_stream_kernel_compiled_or_not_computes_the_plain_conditionals(compiled: bool) -> None:
+    """One stream runs numba's compiled loop where it is installed, and a context that comes
+    twice in a row takes its dynamic biases from the cached P(z): the same numbers as the plain
+    conditionals either way."""
+    from affectmotion.model import compiled as C
+
+    if compiled and not C.available():
+        pytest.skip("numba is not installed")
+    cfg = FCRBMConfig(n_visible=6, n_context=3, n_hidden=10, n_factors=16, order=2)
+    m = FCRBM.init(cfg, np.random.default_rng(0))
+    for name in m.params:
+        m.params[name] *= np.float32(30.0)
+    rng = np.random.default_rng(1)
+    kernel = m.sampling_kernel(6, 0.3)
+    kernel.compiled = compiled
+    z = (1 + 2 * rng.random((1, 3))).astype(np.float32)
+    for _ in range(3):  # a new past each frame, the same context: P(z) from the second on
+        past = rng.standard_normal((1, 12), dtype=np.float32)
+        noise = rng.standard_normal((1, 6), dtype=np.float32)
+        u = rng.random((1, 6, 10), dtype=np.float32)
+        want = plain_step(m, past, z, noise, u, 0.3)
+        assert np.abs(want).max() > 0.1
+        np.testing.assert_allclose(kernel.step(past, z, noise, u), want, rtol=1e-4, atol=1e-4)
+    assert kernel.compiled is compiled and len(kernel._past_cache) == 1

@@ -452,3 +452,34 @@ def test_the_stepwise_inverse_is_the_inverse_frame_by_frame(bandai_rep, bandai_w
             root = np.stack([f.root_position[i] for f in frames])
             np.testing.assert_allclose(root, want[:, steps.root_point], atol=1e-9)
         assert steps.empty().positions.shape == (0, len(steps.point_names), 3)
+
+
+@pytest.mark.parametrize("order", ["ZXY", "XYZ", "ZYX", "YXZ", "XZY", "YZX", "ZXZ"])
+def test_stepwise_euler_angles_are_scipys(order: str) -> None:
+    """The stepwise inverse reads Euler angles off the matrices in closed form: scipy's
+    ``as_euler`` to float rounding, at gimbal lock too, and the continuity rule picks the same
+    equivalent as scipy's angles with that rule."""
+    from affectmotion.representation.stepwise import euler_step, matrices_to_euler
+
+    mats = Rotation.random(600, random_state=4).as_matrix()
+    lock = (0.0, 180.0) if order[0] == order[2] else (90.0, -90.0)  # the middle angle's
+    locked = Rotation.from_euler(order, [[10, lock[0], 30], [5, lock[1], 0]], degrees=True)
+    mats = np.concatenate([mats, locked.as_matrix()]).reshape(2, 301, 3, 3)
+    with pytest.warns(UserWarning, match="Gimbal lock"):
+        want = Rotation.from_matrix(mats.reshape(-1, 3, 3)).as_euler(order, degrees=True)
+    with pytest.warns(UserWarning, match="Gimbal lock"):
+        got = matrices_to_euler(mats, order)
+    np.testing.assert_allclose(got.reshape(-1, 3), want, atol=1e-9)
+    prev = np.random.default_rng(0).uniform(-720, 720, (2, 301, 3))
+    with pytest.warns(UserWarning, match="Gimbal lock"):
+        stepped = euler_step(mats, order, prev)
+    # the rule on scipy's angles: of the triple and its twin, each moved by whole turns next
+    # to the previous frame's, the nearer (the triple itself on a tie)
+    base = want.reshape(2, 301, 3)
+    twin = base + np.array([180.0, 0.0, 180.0])
+    twin[..., 1] = -base[..., 1] if order[0] == order[2] else 180.0 - base[..., 1]
+    cands = np.stack([base, twin])
+    cands += 360.0 * np.round((prev - cands) / 360.0)
+    pick = np.argmin(np.abs(cands - prev).sum(axis=-1), axis=0)
+    rule = np.where(pick[..., None] == 1, cands[1], cands[0])
+    np.testing.assert_allclose(stepped, rule, atol=1e-9)

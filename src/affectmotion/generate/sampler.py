@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import enum
 import os
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -87,16 +88,27 @@ def stream_rngs(
 
 
 def _draws(
-    rngs: Sequence[np.random.Generator], D: int, H: int, n_gibbs: int
+    rngs: Sequence[np.random.Generator],
+    D: int,
+    H: int,
+    n_gibbs: int,
+    scratch: threading.local | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per stream, in order: start noise (D,), then uniforms (n_gibbs, H)."""
+    """Per stream, in order: start noise (D,), then uniforms (n_gibbs, H). With ``scratch``
+    (a thread-local holder) the arrays are reused from call to call (the same numbers: a
+    generator fills ``out`` exactly as it would a new array)."""
     B = len(rngs)
-    noise = np.empty((B, D), _F32)
-    u = np.empty((B, n_gibbs, H), _F32)
+    shapes = ((B, D), (B, n_gibbs, H))
+    held = getattr(scratch, "draws", None) if scratch is not None else None
+    if held is None or held[0].shape != shapes[0] or held[1].shape != shapes[1]:
+        held = (np.empty(shapes[0], _F32), np.empty(shapes[1], _F32))
+        if scratch is not None:
+            scratch.draws = held
+    noise, u = held
     for i, g in enumerate(rngs):
-        noise[i] = g.standard_normal(D, dtype=_F32)
+        g.standard_normal(dtype=_F32, out=noise[i])
         if n_gibbs:
-            u[i] = g.random((n_gibbs, H), dtype=_F32)
+            g.random(dtype=_F32, out=u[i])
     return noise, u
 
 
@@ -137,6 +149,7 @@ class Sampler:
         self.n_hidden = int(model.n_hidden)
         self.n_context = int(model.config.n_context)
         self.kernel = model.sampling_kernel(self.n_gibbs, self.init_noise, fast=fast)
+        self._scratch = threading.local()  # per-thread draw arrays, reused (see _draws)
 
     def step(
         self, past: np.ndarray, z: np.ndarray, rngs: Sequence[np.random.Generator]
@@ -151,7 +164,7 @@ class Sampler:
         z = np.array(np.broadcast_to(z, (B, self.n_context)), dtype=_F32, order="C")
         if len(rngs) != B:
             raise ValueError(f"{B} streams need {B} generators, got {len(rngs)}")
-        noise, u = _draws(rngs, self.n_visible, self.n_hidden, self.n_gibbs)
+        noise, u = _draws(rngs, self.n_visible, self.n_hidden, self.n_gibbs, self._scratch)
         v = self.kernel.step(past, z, noise, u)
         if self.bounds is not None:
             np.clip(v, self.bounds[0], self.bounds[1], out=v)

@@ -16,6 +16,7 @@ Conventions (the BVH convention, and Blender's when it imports BVH):
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -33,7 +34,8 @@ VALID_CHANNELS = POSITION_CHANNELS + ROTATION_CHANNELS
 @lru_cache(maxsize=256)
 def _layout(channels: tuple[tuple[str, ...], ...]) -> tuple:
     """Per-joint column bookkeeping, computed once per distinct channel layout:
-    ``(starts, rotation orders, rotation columns, XYZ position columns)``."""
+    ``(starts, rotation orders, rotation columns, XYZ position columns, (joints with position
+    channels, their (k, 3) columns), number of channels)``."""
     starts, orders, rot_cols, pos_cols = [], [], [], []
     col = 0
     for chans in channels:
@@ -43,7 +45,25 @@ def _layout(channels: tuple[tuple[str, ...], ...]) -> tuple:
         has_pos = any(c in POSITION_CHANNELS for c in chans)
         pos_cols.append(tuple(col + chans.index(c) for c in POSITION_CHANNELS) if has_pos else ())
         col += len(chans)
-    return tuple(starts), tuple(orders), tuple(rot_cols), tuple(pos_cols)
+    with_pos = [j for j, c in enumerate(pos_cols) if c]
+    pos_table = (np.array(with_pos, np.int64), np.array([pos_cols[j] for j in with_pos], np.int64))
+    return tuple(starts), tuple(orders), tuple(rot_cols), tuple(pos_cols), pos_table, col
+
+
+def _depth_levels(parents: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(joints, their parents)`` of each depth below the root, shallowest first: forward
+    kinematics handles one depth in one batched product (a parent's depth is less than its
+    child's, so its world transform is known by then)."""
+    depth = np.zeros(len(parents), np.int64)
+    for j in range(1, len(parents)):
+        depth[j] = depth[parents[j]] + 1
+    order = np.argsort(depth, kind="stable")
+    bounds = np.searchsorted(depth[order], np.arange(1, depth.max() + 2))
+    levels = []
+    for lo, hi in itertools.pairwise(bounds):
+        joints = order[lo:hi]
+        levels.append((joints, parents[joints]))
+    return levels
 
 
 @dataclass
@@ -69,6 +89,9 @@ class Skeleton:
     # lookup per call, so per-joint queries stay O(1) on a skeleton of thousands of joints
     _layout_of: list | None = field(default=None, init=False, repr=False, compare=False)
     _layout_cache: tuple = field(default=(), init=False, repr=False, compare=False)
+    # the depth levels of ``parents`` for forward kinematics (recomputed when it is reassigned)
+    _levels_of: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+    _levels_cache: list = field(default_factory=list, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.parents = np.asarray(self.parents, dtype=np.int64)
@@ -106,7 +129,7 @@ class Skeleton:
 
     @property
     def n_channels(self) -> int:
-        return sum(len(c) for c in self.channels)
+        return self._columns()[5]
 
     def channel_names(self) -> list[str]:
         """Flat ``Joint.Channel`` names in file column order."""
@@ -177,11 +200,17 @@ class Skeleton:
         """``(F, J, 3)`` local translations: position channels where present, else the offset."""
         values = np.asarray(values, dtype=np.float64)
         out = np.broadcast_to(self.offsets, (values.shape[0], self.n_joints, 3)).copy()
-        for j in range(self.n_joints):
-            cols = self.position_columns(j)
-            if cols:
-                out[:, j] = values[:, cols]
+        joints, cols = self._columns()[4]
+        if len(joints):
+            out[:, joints] = values[:, cols]
         return out
+
+    def _levels(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """:func:`_depth_levels` of the parents, cached while ``parents`` is the same array."""
+        if self._levels_of is not self.parents:
+            self._levels_cache = _depth_levels(self.parents)
+            self._levels_of = self.parents
+        return self._levels_cache
 
     def forward_kinematics(self, values: np.ndarray, include_end_sites: bool = False) -> np.ndarray:
         """World joint positions ``(F, J, 3)`` (``(F, J + E, 3)`` with end sites appended)."""
@@ -210,13 +239,16 @@ class Skeleton:
         trans_local = self.local_translations(values)
         rot_world = np.empty_like(rot_local)
         pos = np.empty_like(trans_local)
-        for j, p in enumerate(self.parents):
-            if p < 0:
-                rot_world[:, j] = rot_local[:, j]
-                pos[:, j] = trans_local[:, j]
-            else:
-                rot_world[:, j] = rot_world[:, p] @ rot_local[:, j]
-                pos[:, j] = pos[:, p] + np.einsum("fij,fj->fi", rot_world[:, p], trans_local[:, j])
+        rot_world[:, 0] = rot_local[:, 0]
+        pos[:, 0] = trans_local[:, 0]
+        # one depth at a time, all its joints in one product (the sums of joint-by-joint
+        # products in the same order: bit for bit the same numbers)
+        for joints, parents in self._levels():
+            r_parent = rot_world[:, parents]
+            rot_world[:, joints] = r_parent @ rot_local[:, joints]
+            pos[:, joints] = pos[:, parents] + np.einsum(
+                "fkij,fkj->fki", r_parent, trans_local[:, joints]
+            )
         return rot_world, pos
 
     def point_names(self, include_end_sites: bool = False) -> list[str]:

@@ -1,5 +1,6 @@
 """The Factored Conditional RBM (Taylor & Hinton 2009, shared feature-factor variant): its
-equations, CD-k statistics and the fast batched Gibbs kernel that generation runs.
+equations and CD-k statistics (the fast Gibbs kernel generation runs is
+:mod:`affectmotion.model.fcrbm_kernel`).
 
 Symbols as in the FCRBM equations in docs/architecture.md. Per frame: ``v`` current frame (D,
 standardised), ``p`` the past ``[v(t-N) ... v(t-1)]`` oldest first (N*D), ``h`` binary hiddens
@@ -22,18 +23,9 @@ The statistics of CD-k are ``-dE/dtheta`` (summed over the batch) at the data wi
 probabilities, minus the same at the end of the chain (:meth:`FCRBM.phase_statistics`,
 :meth:`FCRBM.cd_statistics`).
 
-Generation (:meth:`FCRBM.sampling_kernel`) runs the steps of
-:mod:`affectmotion.model.gibbs` with :class:`FCRBMKernel` on NumPy float32. It uses that the
-gated weights are linear in the context: with ``yF = z G`` (``G = Wy``, or ``R Wy``),
-``((v Wv) * yF) Wh^T = v M(z)`` where ``M(z) = sum_l z_l M_l`` and ``M_l = (Wv * G_l) Wh^T``
-(D x H) are precomputed once. When every stream has the same context (one agent, a crowd in
-one state) a Gibbs half-step is one ``(B, D) x (D, H)`` product instead of two products
-through the F factors; with per-stream contexts the scaling by ``z`` moves onto the D-sized
-side (while ``L D H <= (D + H) F``; beyond, the products go through the factors).
-``sigmoid(x) > u`` is evaluated as ``x > log(u / (1 - u))`` with the hidden bias folded into the
-threshold, so a Gibbs step is two matrix products and one comparison. The same numbers up to
-float rounding as the plain :class:`~affectmotion.model.gibbs.GibbsKernel` over
-``condition``/``hidden_probs``/``visible_mean``, which other backends (PyTorch) use.
+Generation (:meth:`FCRBM.sampling_kernel`) runs the steps of :mod:`affectmotion.model.gibbs`
+with :class:`~affectmotion.model.fcrbm_kernel.FCRBMKernel` on NumPy float32 (the same numbers up
+to float rounding as the plain kernel over ``condition``/``hidden_probs``/``visible_mean``).
 """
 
 from __future__ import annotations
@@ -42,7 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from affectmotion.model.backend import Array
+from affectmotion.model.backend import Array, Backend
+from affectmotion.model.fcrbm_kernel import FCRBMKernel
 from affectmotion.model.gibbs import DictConfig, GibbsModel
 from affectmotion.model.protocol import CDResult, SamplingKernel
 
@@ -195,16 +188,85 @@ class FCRBM(GibbsModel[Conditioning]):
 
         Fused form of ``phase_statistics(v, h0) - phase_statistics(v_k, h_k)``: the past
         projections and features are computed once, and terms linear in (v, h) use the
-        differences ``v - v_k`` and ``h0 - h_k``.
+        differences ``v - v_k`` and ``h0 - h_k``. Without ``R``, where it costs fewer
+        multiply-adds (the paper's two context units; not three at CD-1), the gated products go
+        through this batch's ``M_l = (Wv * G_l) Wh^T`` (the generation kernel's precomputation,
+        :mod:`affectmotion.model.fcrbm_kernel`) and the statistics of ``Wv``, ``Wh`` and
+        the first term of ``Wy`` through ``C_l = sum_b z_bl (v_b h_b^T - v_kb h_kb^T)``:
+        ``Wv = sum_l (C_l Wh) * G_l``, ``Wh = sum_l C_l^T (Wv * G_l)``,
+        ``Wy_l = sum_d Wv * (C_l Wh)`` (the same sums in another order).
         """
         if k < 1:
             raise ValueError(f"CD needs k >= 1 steps, got {k}")
+        xp, cfg = self.xp, self.config
+        c = self.condition(p, z)
+        u = xp.asarray(rng.random((k, v.shape[0], self.n_hidden), dtype=np.float32))
+        if cfg.learn_R or not _linear_cd_is_cheaper(cfg, v.shape[0], k):
+            return self._cd_factored(v, p, z, c, u, k)
+        return self._cd_linear(v, p, z, c, u, k)
+
+    def _cd_linear(
+        self, v: Array, p: Array, z: Array, c: Conditioning, u: Array, k: int
+    ) -> CDResult:
+        """:meth:`cd_statistics` through the context-linear matrices (no ``R``)."""
+        P, xp = self.params, self.xp
+        Wv, Wh, G = P["Wv"], P["Wh"], P["Wy"]  # yF = z G
+        B, D = v.shape[0], self.n_visible
+        L = G.shape[0]
+        yF, zc = c.yF, z[:, :, None]
+        WvG = (Wv[None] * G[:, None, :]).reshape(L * D, -1)  # rows (l, d): Wv * G_l
+        M_in = WvG @ Wh.T  # (L D, H): [M_1; ...; M_L]
+        M_out = xp.contiguous(M_in.T) if k > 1 else M_in.T  # (H, L D), row-major if reused
+
+        def gated(x: Array) -> Array:  # [z_1 x, ..., z_L x]: (B, L D)
+            return (zc * x[:, None, :]).reshape(B, L * D)
+
+        def visible(h: Array) -> Array:  # a_hat + sum_l z_l (h M_l^T)
+            Y = h @ M_out
+            out = c.a_hat + Y[:, :D] * z[:, :1]
+            for l in range(1, L):
+                out += Y[:, l * D : (l + 1) * D] * z[:, l : l + 1]
+            return out
+
+        Zv = gated(v)
+        h0 = xp.sigmoid(c.b_hat + Zv @ M_in)
+        h = h0
+        for step in range(k):
+            vk = visible(xp.greater(h, u[step]))
+            Zk = gated(vk)
+            h = xp.sigmoid(c.b_hat + Zk @ M_in)
+            if step == 0 and k > 1:  # reconstruction error after one step (Taylor's code)
+                recon = _mean_square(xp, v - vk)
+        hk = h
+        dv, dh = v - vk, h0 - hk
+        if k == 1:
+            recon = _mean_square(xp, dv)
+        C = Zv.T @ h0  # (L D, H): sum_b z_bl (v_b h0_b^T - vk_b hk_b^T)
+        C -= Zk.T @ hk
+        T = (C @ Wh).reshape(L, D, -1)  # C_l Wh
+        dvAv, dhBh = dv @ P["Av"], dh @ P["Bh"]
+        nF = yF.shape[1]
+        ApBp = p.T @ xp.concat([dvAv * yF, dhBh * yF], 1)  # (N*D, 2F): [Ap | Bp]
+        stats = {
+            "Wv": xp.sum(T * G[:, None, :], 0),
+            "Wh": C.T @ WvG,
+            "Wy": xp.sum(T * Wv[None], 1) + c.y.T @ (dvAv * c.pA + dhBh * c.pB),
+            "Av": dv.T @ (c.pA * yF),
+            "Ap": ApBp[:, :nF],
+            "Bh": dh.T @ (c.pB * yF),
+            "Bp": ApBp[:, nF:],
+            "a": xp.sum(dv, 0),
+            "b": xp.sum(dh, 0),
+        }
+        return CDResult(stats=stats, v_neg=vk, h_neg=hk, recon_error=recon)
+
+    def _cd_factored(
+        self, v: Array, p: Array, z: Array, c: Conditioning, u: Array, k: int
+    ) -> CDResult:
+        """:meth:`cd_statistics` through the F factors (with ``R``, or a large context)."""
         P, xp = self.params, self.xp
         Wv, Wh = P["Wv"], P["Wh"]
-        c = self.condition(p, z)
         yF = c.yF
-        u = xp.asarray(rng.random((k, v.shape[0], self.n_hidden), dtype=np.float32))
-
         WhT, WvT = xp.contiguous(Wh.T), xp.contiguous(Wv.T)  # used k + 1 times: BLAS is
         # faster on row-major operands than on transposed views
         vF0 = v @ Wv
@@ -250,128 +312,24 @@ class FCRBM(GibbsModel[Conditioning]):
 
     # -- generation -----------------------------------------------------------------------------
     def sampling_kernel(self, n_gibbs: int, init_noise: float, fast: bool = True) -> SamplingKernel:
-        """:class:`FCRBMKernel` on NumPy float32 (unless ``fast=False``), else the plain
-        :class:`~affectmotion.model.gibbs.GibbsKernel`."""
+        """:class:`~affectmotion.model.fcrbm_kernel.FCRBMKernel` on NumPy float32 (unless
+        ``fast=False``), else the plain :class:`~affectmotion.model.gibbs.GibbsKernel`."""
         xp = self.xp
         if fast and xp.name == "numpy" and np.dtype(xp.dtype) == np.float32:
-            return FCRBMKernel(self, n_gibbs, init_noise)
+            return FCRBMKernel(self.to_arrays(), n_gibbs, init_noise)
         return super().sampling_kernel(n_gibbs, init_noise, fast)
 
 
-class FCRBMKernel:
-    """The FCRBM's generation step on NumPy float32 with the context-linear precomputation (see
-    the module doc); the parameters are copied when the kernel is made."""
-
-    def __init__(self, model: FCRBM, n_gibbs: int, init_noise: float) -> None:
-        P = model.to_arrays()
-        cfg = model.config
-        self.D, self.H, self.F, self.N = cfg.n_visible, cfg.n_hidden, cfg.n_factors, cfg.order
-        self.L = cfg.n_context
-        self.n_gibbs, self.init_noise = int(n_gibbs), _F32(init_noise)
-        G = P["R"] @ P["Wy"] if cfg.learn_R else P["Wy"]  # (L, F): yF = z G
-        self.G = np.ascontiguousarray(G, _F32)
-        self.Wv, self.Wh = P["Wv"], P["Wh"]
-        self.ApBp = np.ascontiguousarray(np.concatenate([P["Ap"], P["Bp"]], axis=1))
-        self.Av, self.Bh, self.a, self.b = P["Av"], P["Bh"], P["a"], P["b"]
-        D, H, F, L = self.D, self.H, self.F, self.L
-        # M_l = (Wv * G_l) Wh^T, stacked (L, D, H)
-        self.Ms = np.ascontiguousarray(
-            np.einsum("df,lf,hf->ldh", self.Wv, self.G, self.Wh, optimize=True), _F32
-        )
-        self.M_in = self.Ms.reshape(L * D, H)  # rows: [z_1 v, z_2 v, ...] side
-        self.M_out = np.ascontiguousarray(self.Ms.transpose(2, 0, 1).reshape(H, L * D))
-        self.linear_ok = L * D * H <= (D + H) * F
-        self._M_cache: dict[bytes, np.ndarray] = {}
-
-    def _shared_M(self, z: np.ndarray) -> np.ndarray:
-        key = z.tobytes()
-        M = self._M_cache.get(key)
-        if M is None:
-            if len(self._M_cache) >= 64:
-                self._M_cache.clear()
-            M = (z @ self.Ms.reshape(self.L, -1)).reshape(self.D, self.H)
-            self._M_cache[key] = M
-        return M
-
-    def step(self, past: np.ndarray, z: np.ndarray, noise: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """See :class:`~affectmotion.model.protocol.SamplingKernel`."""
-        D, H, F, B, K = self.D, self.H, self.F, len(past), self.n_gibbs
-        # dynamic biases, once per frame
-        yF = z @ self.G
-        pAB = past @ self.ApBp
-        a_hat = self.a + (pAB[:, :F] * yF) @ self.Av.T
-        pB = pAB[:, F:]
-        pB *= yF
-        b_hat = self.b + pB @ self.Bh.T
-        # thresholds: h = 1 where x > log(u / (1 - u)) - b_hat, x = the hidden input without b
-        with np.errstate(divide="ignore"):
-            thr = np.subtract(1.0, u)
-            np.divide(u, thr, out=thr)
-            np.log(thr, out=thr)
-        thr -= b_hat[:, None, :]
-        v = past[:, -D:] + self.init_noise * noise
-        x = np.empty((B, H), _F32)
-        h = np.empty((B, H), _F32)
-
-        if B == 1 or bool(np.all(z == z[:1])):  # one context for all: v M(z)
-            M = self._shared_M(np.ascontiguousarray(z[0]))
-            MT = M.T
-            for i in range(K):
-                np.matmul(v, M, out=x)
-                np.greater(x, thr[:, i], out=h, casting="unsafe")
-                np.matmul(h, MT, out=v)
-                v += a_hat
-            np.matmul(v, M, out=x)
-            x += b_hat
-            _sigmoid(x)
-            np.matmul(x, MT, out=v)
-            v += a_hat
-            return v
-        if self.linear_ok:  # per-stream contexts: [z_1 v, ..., z_L v] M_in
-            L = self.L
-            zc = z[:, :, None]
-            V = np.empty((B, L, D), _F32)
-            Vf = V.reshape(B, L * D)
-            Y = np.empty((B, L * D), _F32)
-            Y3 = Y.reshape(B, L, D)
-
-            def visible(hh: np.ndarray) -> None:
-                np.matmul(hh, self.M_out, out=Y)
-                np.multiply(Y3, zc, out=Y3)
-                np.sum(Y3, axis=1, out=v)
-                np.add(v, a_hat, out=v)
-
-            for i in range(K):
-                np.multiply(v[:, None, :], zc, out=V)
-                np.matmul(Vf, self.M_in, out=x)
-                np.greater(x, thr[:, i], out=h, casting="unsafe")
-                visible(h)
-            np.multiply(v[:, None, :], zc, out=V)
-            np.matmul(Vf, self.M_in, out=x)
-            x += b_hat
-            _sigmoid(x)
-            visible(x)
-            return v
-        # through the F factors, gated per stream
-        Wv, Wh = self.Wv, self.Wh
-        for i in range(K):
-            np.matmul((v @ Wv) * yF, Wh.T, out=x)
-            np.greater(x, thr[:, i], out=h, casting="unsafe")
-            np.matmul((h @ Wh) * yF, Wv.T, out=v)
-            v += a_hat
-        np.matmul((v @ Wv) * yF, Wh.T, out=x)
-        x += b_hat
-        _sigmoid(x)
-        np.matmul((x @ Wh) * yF, Wv.T, out=v)
-        v += a_hat
-        return v
+def _linear_cd_is_cheaper(cfg: FCRBMConfig, B: int, k: int) -> bool:
+    """Whether CD-k on a batch of B costs fewer multiply-adds through the context-linear
+    matrices (building ``M``, 2k+1 gated products, ``C``, ``C Wh`` and ``C^T (Wv G)``) than
+    through the factors (2k+1 gated products, ``[h0; hk] Wh`` and the Wv, Wh statistics)."""
+    D, H, F, L = cfg.n_visible, cfg.n_hidden, cfg.n_factors, cfg.n_context
+    linear = 3 * L * D * H * F + (2 * k + 3) * B * L * D * H
+    factored = (2 * k + 1) * B * (D + H) * F + 2 * B * F * (2 * H + D)
+    return linear < factored
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    """In-place logistic function (float32): ``1 / (1 + exp(-x))``."""
-    np.negative(x, out=x)
-    with np.errstate(over="ignore"):  # exp(-x) = inf for very negative x: sigmoid 0
-        np.exp(x, out=x)
-    x += 1.0
-    np.reciprocal(x, out=x)
-    return x
+def _mean_square(xp: Backend, d: Array) -> float:
+    """Mean of ``d * d`` over a (B, D) array, as a Python float."""
+    return xp.item(xp.sum(d * d)) / float(d.shape[0] * d.shape[1])

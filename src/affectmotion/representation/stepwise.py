@@ -135,19 +135,46 @@ class StepwiseInverse:
         raise NotImplementedError
 
 
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+#: Below this cosine of the middle angle a rotation is taken as gimbal-locked: its angles come
+#: from scipy (which picks one of the equivalent triples there) instead of the closed form.
+_LOCK_COS = 1e-6
+
+
+def matrices_to_euler(mats: np.ndarray, order: str) -> np.ndarray:
+    """Intrinsic Euler angles (degrees) of ``(..., 3, 3)`` rotations, ``order`` upper case as
+    in BVH channel lists (``'ZXY'``: ``R = Rz(a) Rx(b) Ry(c)``): scipy's ``as_euler`` to float
+    rounding, read off the matrix in closed form for the six Tait-Bryan orders, the middle
+    angle in [-90, 90] (scipy itself for a repeated axis and at gimbal lock)."""
+    i, j, k = (_AXIS[c] for c in order)
+    if len({i, j, k}) < 3:
+        flat = Rotation.from_matrix(mats.reshape(-1, 3, 3)).as_euler(order, degrees=True)
+        return flat.reshape(*mats.shape[:-2], 3)
+    e = 1.0 if (j - i) % 3 == 1 else -1.0  # the sign of the axis permutation
+    m_ii, m_ij, m_ik = mats[..., i, i], mats[..., i, j], mats[..., i, k]
+    cos_b = np.sqrt(m_ii * m_ii + m_ij * m_ij)
+    out = np.empty((*mats.shape[:-2], 3))
+    out[..., 0] = np.arctan2(-e * mats[..., j, k], mats[..., k, k])
+    out[..., 1] = np.arctan2(e * m_ik, cos_b)
+    out[..., 2] = np.arctan2(-e * m_ij, m_ii)
+    np.degrees(out, out=out)
+    locked = cos_b < _LOCK_COS
+    if locked.any():
+        out[locked] = Rotation.from_matrix(mats[locked]).as_euler(order, degrees=True)
+    return out
+
+
 def euler_step(mats: np.ndarray, order: str, prev: np.ndarray | None) -> np.ndarray:
     """Euler angles (degrees) of ``(B, k, 3, 3)`` rotations, each the equivalent nearest
     ``prev`` (B, k, 3) (``as_euler``'s without one): the rule of
     :func:`affectmotion.mocap.rotations.continuous_euler`, one frame at a time."""
-    B, k = mats.shape[:2]
-    base = Rotation.from_matrix(mats.reshape(-1, 3, 3)).as_euler(order, degrees=True)
-    base = base.reshape(B, k, 3)
+    base = matrices_to_euler(mats, order)
     if prev is None:
         return base
     twin = base + np.array([180.0, 0.0, 180.0])
     twin[..., 1] = -base[..., 1] if order[0] == order[2] else 180.0 - base[..., 1]
-    cands = np.stack([base, twin])
-    cands = cands + 360.0 * np.round((prev[None] - cands) / 360.0)
-    dist = np.abs(cands - prev[None]).sum(axis=-1)  # (2, B, k)
-    pick = np.argmin(dist, axis=0)
-    return np.where(pick[..., None] == 1, cands[1], cands[0])
+    base += 360.0 * np.round((prev - base) / 360.0)
+    twin += 360.0 * np.round((prev - twin) / 360.0)
+    # the twin only where it is strictly nearer (argmin's first minimum on a tie)
+    nearer = np.abs(twin - prev).sum(axis=-1) < np.abs(base - prev).sum(axis=-1)
+    return np.where(nearer[..., None], twin, base)

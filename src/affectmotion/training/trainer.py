@@ -30,10 +30,16 @@ from affectmotion.atomic import append_text, atomic_write_text
 from affectmotion.errors import ConfigError
 from affectmotion.model.backend import Array
 from affectmotion.model.checkpoint import Checkpoint, TrainState, save_checkpoint
+from affectmotion.model.compiled import momentum_update, update_available
 from affectmotion.model.gibbs import GibbsModel
 from affectmotion.model.protocol import ConditionalRBM, Predictor
 from affectmotion.training.config import TrainConfig
 from affectmotion.training.dataset import TrainingSet
+
+
+def _rows(x: np.ndarray) -> np.ndarray:
+    """A parameter-shaped array as 2-D (a bias vector as one row), a view."""
+    return x.reshape(1, -1) if x.ndim == 1 else x
 
 
 class TrainingDivergedError(RuntimeError):
@@ -162,6 +168,7 @@ class Trainer:
         self.history = [h for h in self.history if h.get("epoch", 0) <= self.epoch]
         self._saved_at: tuple[int, int] | None = (self.epoch, self.batch) if state else None
         self._snapshot = self._take_snapshot()
+        self._compiled: bool | None = None  # the update compiled (see _update)
         self._eval_idx = self.heldout.eval_indices(config.eval_max_frames) if self.heldout else None
         self._repeat_last = (
             repeat_last_error(self.heldout, self._eval_idx) if self.heldout is not None else None
@@ -224,14 +231,27 @@ class Trainer:
     # -- the loop -------------------------------------------------------------------------------
     def _update(self, stats: Mapping[str, Array], n: int, momentum: float) -> None:
         """``velocity = momentum * velocity + lr * (stats / n - wd * W); W += velocity``,
-        in place, without temporaries (the statistics' arrays are reused as scratch)."""
+        in place, without temporaries (the statistics' arrays are reused as scratch, and with
+        momentum 0 one becomes the velocity: the trainer owns them after ``cd_statistics``)."""
         wd = self.config.weight_decay
         xp = self.xp
+        if self._compiled is None:  # numba's one-pass loop for NumPy float32, where installed
+            numpy32 = xp.name == "numpy" and np.dtype(xp.dtype) == np.float32
+            self._compiled = numpy32 and update_available()
         for name, W in self.model.params.items():
             lr = self.learning_rate(name)
             vel, s = self.velocity[name], stats[name]
-            vel *= momentum
-            xp.axpy(lr / n, s, vel, scratch=s)  # this batch's statistics are scratch now
+            if self._compiled:
+                c = -lr * wd if wd and name not in self.model.BIASES else 0.0
+                momentum_update(_rows(W), _rows(vel), _rows(s), momentum, lr / n, c)
+                continue
+            if momentum:
+                vel *= momentum
+                xp.axpy(lr / n, s, vel, scratch=s)  # this batch's statistics are scratch now
+            else:  # the first epochs: the velocity is this batch's step alone, in one pass
+                s *= lr / n
+                vel, s = s, vel  # the old velocity is the scratch now
+                self.velocity[name] = vel
             if wd and name not in self.model.BIASES:
                 xp.axpy(-lr * wd, W, vel, scratch=s)
             W += vel
