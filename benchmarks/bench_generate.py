@@ -203,18 +203,18 @@ def training_motions(ckpt, data: str | None) -> list:
     """The recorded motions the checkpoint was trained on."""
     from affectmotion.corpus import load_corpus
 
-    corpus = ckpt.meta.get("corpus")
+    corpus = ckpt.meta.corpus
     if not corpus:
         raise SystemExit("the checkpoint does not name its training corpus (meta.corpus)")
     fps = float(ckpt.representation.fps_)
     clips = load_corpus(corpus, data, fps=fps)
-    names = set(ckpt.meta.get("train_clips") or [c.name for c in clips])
+    names = set(ckpt.meta.train_clips or [c.name for c in clips])
     return [c.motion for c in clips if c.name in names]
 
 
 def training_reference(ckpt, motions: list) -> Q.Reference:
     """The reference statistics of the checkpoint's training motions (printed)."""
-    corpus = ckpt.meta.get("corpus")
+    corpus = ckpt.meta.corpus
     t0 = CLOCK.now()
     ref = Q.reference(motions)
     print(
@@ -308,7 +308,7 @@ def control(ckpt, seed: int, frames: int = 900, warm: int = 90, count: int = 16)
         print(f"  {v:+7.1f} | {cells}  {verdict} ({parts})")
         table = ckpt.context.implied.get(TEMPO)
         if table is not None:  # what the tempo unit asked for, as a walking speed
-            asked = TempoScale.from_dict(ckpt.meta["tempo_scale"]).speed(
+            asked = TempoScale.from_dict(ckpt.meta.tempo_scale).speed(
                 table(np.full_like(arousals, v), arousals)
             )
             print("   tempo  | " + " ".join(f"{x:6.1f}".rjust(13) for x in asked))
@@ -319,7 +319,7 @@ def tempo_control(ckpt, seed: int, frames: int = 600, warm: int = 90, count: int
     """A tempo model with the tempo given: walking speed at tempo -2 ... +2 in eight states."""
     if TEMPO not in ckpt.context.names:
         raise SystemExit("this model's context has no tempo (train --context ... tempo)")
-    scale = TempoScale.from_dict(ckpt.meta["tempo_scale"])
+    scale = TempoScale.from_dict(ckpt.meta.tempo_scale)
     tempos = np.linspace(-2.0, 2.0, 5)
     print(
         f"tempo: mean walking speed (units/s) over {frames} frames after {warm} of warm-up, "

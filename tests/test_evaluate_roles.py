@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from affectmotion.evaluate.body import detect_units, to_body
-from affectmotion.evaluate.roles import (
+from affectmotion.mocap.bvh import read_bvh
+from affectmotion.mocap.positions import read_position_csv
+from affectmotion.mocap.roles import (
     REQUIRED_ROLES,
     ROLES,
     RoleNotFoundError,
@@ -14,8 +16,6 @@ from affectmotion.evaluate.roles import (
     find_roles,
     roles_for,
 )
-from affectmotion.mocap.bvh import read_bvh
-from affectmotion.mocap.positions import read_position_csv
 
 
 @pytest.fixture(scope="module")

@@ -46,15 +46,7 @@ def _generated(name: str, zone: str, smoothing: str) -> list[Body]:
     return [to_body(m) for m in generation_motions(ck, gen)]
 
 
-FROZEN = pytest.mark.xfail(
-    strict=True,
-    reason="moda-positions freezes its pose in HVHA, 2.5 s of data (model card, 'Known limits')",
-)
-
-
-@pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=FROZEN) if n == "moda-positions" else n for n in MODELS]
-)
+@pytest.mark.parametrize("name", list(MODELS))
 def test_every_recorded_zone_is_smooth_and_alive(name: str, data_root) -> None:
     recorded = _recorded(MODELS[name], str(data_root))
     report = {}

@@ -169,6 +169,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "none: the paper's frames)",
     )
     p.add_argument(
+        "--no-foot-ik",
+        dest="feet",
+        action="store_const",
+        const=False,
+        help="score every set's legs as the model made them (default: feet planted, as "
+        "generate writes them)",
+    )
+    p.add_argument(
         "--no-paper-frames",
         dest="paper_frames",
         action="store_const",
@@ -207,4 +215,6 @@ def _command_line(args: argparse.Namespace, model: Path | None, gen: GenerationS
         flag = "--" + key.replace("_", "-")
         parts.append(flag)
         parts += [str(v) for v in value] if isinstance(value, list) else [str(value)]
+    parts += [flag for flag, on in (("--no-foot-ik", gen.feet), ("--no-paper-frames",
+              gen.paper_frames)) if not on]  # fmt: skip
     return " ".join(shlex.quote(p) for p in parts)

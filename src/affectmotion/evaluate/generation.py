@@ -22,7 +22,8 @@ from affectmotion.errors import ConfigError
 from affectmotion.evaluate.body import to_body
 from affectmotion.evaluate.features import window_features
 from affectmotion.evaluate.recogniser import AffectRecogniser
-from affectmotion.generate.export import rows_to_motion
+from affectmotion.generate.export import reference_bone_lengths, rows_to_motion
+from affectmotion.generate.feet import clean_motions, foot_reference
 from affectmotion.generate.sampler import DEFAULT_GIBBS, generate
 from affectmotion.generate.seeding import pick_seed
 from affectmotion.generate.smoothing import Smoothing, smooth_rows
@@ -144,10 +145,16 @@ def _motions(
     seeds: np.ndarray,
     starts: Sequence[RootStart | None],
     names: Sequence[str],
+    feet: bool = True,
 ) -> list[Motion | PointMotion]:
+    """The clips' motions, with ``feet`` their feet planted as ``affectmotion generate`` writes
+    them (:func:`~affectmotion.generate.feet.clean_motions`)."""
     out = []
     for i, name in enumerate(names):
         out.append(rows_to_motion(checkpoint, rows[i], seeds[i, -1], starts[i], name))
+    if feet:
+        ref = foot_reference(checkpoint)
+        out, _ = clean_motions(out, ref, reference_bone_lengths(checkpoint))
     return out
 
 
@@ -160,9 +167,11 @@ def zone_set(
     rng: np.random.Generator,
     progress: bool = False,
     smoothing: Smoothing | str = "zero-phase",
+    feet: bool = True,
 ) -> list[GeneratedClip]:
     """``per_zone`` clips of ``n_frames`` frames for every zone (constant commanded affect),
-    every predictor's rows smoothed alike (``smoothing``, as ``affectmotion generate`` does)."""
+    every predictor's output made alike into what ``affectmotion generate`` writes: rows
+    smoothed (``smoothing``) and, with ``feet``, feet planted."""
     if per_zone < 1 or n_frames < 1:
         raise ConfigError("need at least one clip per zone and one frame")
     zl = [z for z in zones for _ in range(per_zone)]
@@ -182,7 +191,7 @@ def zone_set(
     rows, seeds = np.concatenate(rows), np.concatenate(seeds)
     rows = smooth_rows(rows, seeds, checkpoint.fps, smoothing)
     names = [f"{predictor.name}_{z}_{i % per_zone:02d}" for i, z in enumerate(zl)]
-    motions = _motions(checkpoint, rows, seeds, starts, names)
+    motions = _motions(checkpoint, rows, seeds, starts, names, feet)
     return [
         GeneratedClip(m, {"valence": float(v[i]), "arousal": float(a[i])}, names[i], predictor.name)
         for i, m in enumerate(motions)
@@ -200,10 +209,11 @@ def transition_set(
     rng: np.random.Generator,
     progress: bool = False,
     smoothing: Smoothing | str = "zero-phase",
+    feet: bool = True,
 ) -> list[GeneratedClip]:
     """Clips whose commanded affect holds one zone, ramps to another, then holds it, for each
     (source zone, target zone) of ``transitions`` (named ``"SOURCE->TARGET"``), smoothed as
-    ``smoothing`` says."""
+    ``smoothing`` says and, with ``feet``, their feet planted."""
     fps = checkpoint.fps
     hold, ramp, after = (round(x * fps) for x in (hold_s, ramp_s, after_s))
     n = hold + ramp + after
@@ -222,7 +232,7 @@ def transition_set(
     values = _context_values(checkpoint, sched[..., 0], sched[..., 1])
     rows, seeds, starts = predictor.run(checkpoint, values, rng.spawn(len(values)), progress)
     rows = smooth_rows(rows, seeds, checkpoint.fps, smoothing)
-    motions = _motions(checkpoint, rows, seeds, starts, names)
+    motions = _motions(checkpoint, rows, seeds, starts, names, feet)
     return [
         GeneratedClip(
             m,

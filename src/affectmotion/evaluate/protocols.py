@@ -82,9 +82,9 @@ class GenerationSettings:
     given, else for the default model its shipped MLP, else one trained for ``mlp_steps`` (default
     :data:`MLP_STEPS`; given, it always trains one); an ``mlp`` checkpoint alone adds it too),
     and optionally a model retrained without ``holdout_zone`` (``holdout_epochs``, default: the
-    model's config). Every set's rows are smoothed alike (``smoothing``, as ``generate`` does by
-    default); with ``paper_frames`` the model's own unsmoothed frames (the paper's procedure,
-    the same draws) are scored as one more set."""
+    model's config). Every set is made alike into what ``generate`` writes by default: rows
+    smoothed (``smoothing``) and, with ``feet``, feet planted; with ``paper_frames`` the model's
+    own frames as they are (the paper's procedure, the same draws) are scored as one more set."""
 
     clips_per_zone: int = 8
     seconds: float = 8.0
@@ -98,6 +98,7 @@ class GenerationSettings:
     mlp: str | Path | None = None
     mlp_steps: int | None = None
     smoothing: str = "zero-phase"
+    feet: bool = True
     paper_frames: bool = True
 
 
@@ -340,21 +341,21 @@ def evaluate_model(
     mlp = loaded_mlp or _mlp_baseline(gen, settings, ckpt, ref_clips, log)
     sets, tables = [score_recorded(ref, rng)], {}
     gen_rngs = rng.spawn(len(predictors) + 2)
-    sm = gen.smoothing
-    runs = [(p, ckpt, r, sm) for p, r in zip(predictors, gen_rngs, strict=False)]
-    if gen.paper_frames and gen.smoothing != "none":  # the same draws, frames unsmoothed
+    post = (gen.smoothing, gen.feet)  # what generate writes; the paper's frames: neither
+    runs = [(p, ckpt, r, post) for p, r in zip(predictors, gen_rngs, strict=False)]
+    if gen.paper_frames and post != ("none", False):  # the same draws, frames as they are
         paper = G.GibbsPredictor(f"{model_name} (paper frames)", gen.gibbs)
-        runs.insert(1, (paper, ckpt, G.same_draws(gen_rngs[0]), "none"))
+        runs.insert(1, (paper, ckpt, G.same_draws(gen_rngs[0]), ("none", False)))
     if crbm is not None:
-        runs.append((G.GibbsPredictor("crbm", gen.gibbs), crbm, gen_rngs[-2], sm))
+        runs.append((G.GibbsPredictor("crbm", gen.gibbs), crbm, gen_rngs[-2], post))
     if mlp is not None:  # seeded with the same windows as the model's own set
-        runs.append((G.GibbsPredictor("mlp", gen.gibbs), mlp, G.same_draws(gen_rngs[0]), sm))
-    for pred, source, prng, smoothing in runs:
+        runs.append((G.GibbsPredictor("mlp", gen.gibbs), mlp, G.same_draws(gen_rngs[0]), post))
+    for pred, source, prng, (smoothing, feet) in runs:
         _say(
             log, f"{pred.name}: {gen.clips_per_zone} clips x {len(zones)} zones, {gen.seconds:g} s"
         )
         clips = G.zone_set(
-            source, pred, zones, gen.clips_per_zone, n_frames, prng, progress, smoothing
+            source, pred, zones, gen.clips_per_zone, n_frames, prng, progress, smoothing, feet
         )
         table = featurise(clips, progress=progress, desc=f"{pred.name} features")
         sets.append(score_clips(ref, table, rng, pred.name, progress))
@@ -365,7 +366,7 @@ def evaluate_model(
         _say(log, f"transitions: {len(EVALUATION_TRANSITIONS)} x {gen.transitions} streams")
         tclips = G.transition_set(
             ckpt, G.GibbsPredictor(model_name, gen.gibbs), EVALUATION_TRANSITIONS,
-            gen.transitions, hold, ramp, after, gen_rngs[-1], progress, sm,
+            gen.transitions, hold, ramp, after, gen_rngs[-1], progress, *post,
         )  # fmt: skip
         transitions = G.analyse_transitions(ref.recogniser, tclips, hold, ramp, progress)
     if gen.holdout_zone:
@@ -387,6 +388,7 @@ def evaluate_model(
         "seconds_per_clip": gen.seconds,
         "gibbs": gen.gibbs,
         "smoothing": gen.smoothing,
+        "feet": gen.feet,
         "holdout_zone": gen.holdout_zone,
         **({"mlp": str(mlp_path)} if mlp_path else {}),
         "seconds": round(time.perf_counter() - t0, 1),

@@ -31,6 +31,7 @@ import numpy as np
 
 from affectmotion.atomic import atomic_write
 from affectmotion.errors import ConfigError
+from affectmotion.generate.feet import clean_motions, contacts_path, foot_reference, write_contacts
 from affectmotion.generate.sampler import Generation
 from affectmotion.mocap.bvh import write_bvh
 from affectmotion.mocap.convention import LAYOUTS, apply_layout
@@ -74,14 +75,18 @@ def rows_to_motion(
 
 
 def generation_motions(
-    checkpoint: Checkpoint, gen: Generation, name: str = "generated"
+    checkpoint: Checkpoint, gen: Generation, name: str = "generated", feet: bool = True
 ) -> list[Motion | PointMotion]:
-    """One motion per stream of a :class:`~affectmotion.generate.sampler.Generation`."""
+    """One motion per stream of a :class:`~affectmotion.generate.sampler.Generation`: with
+    ``feet`` (default) its feet planted (:func:`~affectmotion.generate.feet.clean_motions`, a
+    point model's bones on the skeleton's lengths first), else the model's frames as they are."""
     out = []
     for i in range(gen.n_streams):
         nm = name if gen.n_streams == 1 else f"{name}_{i:03d}"
         start = gen.starts[i] if gen.starts else None
         out.append(rows_to_motion(checkpoint, gen.rows[i], gen.seed_rows[i, -1], start, nm))
+    if feet:
+        out, _ = clean_motions(out, foot_reference(checkpoint), reference_bone_lengths(checkpoint))
     return out
 
 
@@ -203,20 +208,34 @@ def export_generation(
     fmt: str = "bvh",
     name: str | None = None,
     layout: str = "standard",
+    feet: bool = True,
 ) -> list[Path]:
     """Write every stream of a generation to :func:`output_paths` ``(out, n, fmt)`` (BVH in the
-    channel ``layout``, see :func:`write_motion`)."""
+    channel ``layout``, see :func:`write_motion`). ``feet`` (default) plants the feet first
+    (:func:`~affectmotion.generate.feet.clean_motions`) and writes each clip's contact labels
+    beside it (``x.contacts.csv``); npy rows are the model's, never cleaned."""
     paths = output_paths(out, gen.n_streams, fmt)
     if fmt == "npy":
         with all_or_nothing(paths):
             return [write_rows(p, gen.rows[i]) for i, p in enumerate(paths)]
-    motions = generation_motions(checkpoint, gen, name or Path(out).stem)
+    motions = generation_motions(checkpoint, gen, name or Path(out).stem, feet=False)
+    lengths = reference_bone_lengths(checkpoint)
+    labels = None
+    if feet:
+        motions, labels = clean_motions(motions, foot_reference(checkpoint), lengths)
+    beside = [contacts_path(p) for p in paths] if labels is not None else []
     if fmt == "csv":
         skel = output_paths(out, 1, "csv")[0].with_suffix(".skel")
-        with all_or_nothing([skel, *paths, *map(sidecar_path, paths)]):
-            return write_point_files(paths, motions, skel, reference_bone_lengths(checkpoint))
-    with all_or_nothing(paths):
-        return [write_motion(p, m, fmt, layout) for p, m in zip(paths, motions, strict=True)]
+        with all_or_nothing([skel, *paths, *map(sidecar_path, paths), *beside]):
+            written = write_point_files(paths, motions, skel, lengths)
+            for p, c in zip(beside, labels or [], strict=True):
+                write_contacts(p, c)
+            return written
+    with all_or_nothing([*paths, *beside]):
+        written = [write_motion(p, m, fmt, layout) for p, m in zip(paths, motions, strict=True)]
+        for p, c in zip(beside, labels or [], strict=True):
+            write_contacts(p, c)
+        return written
 
 
 @contextlib.contextmanager
