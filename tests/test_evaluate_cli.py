@@ -86,6 +86,8 @@ def test_model_mode_is_repeatable(tiny_model, tmp_path, data_root):
     assert paper["motion_quality"]["jerk_ratio"] > gen["motion_quality"]["jerk_ratio"]
     assert all("jerk_ratio" in e for z, e in gen["per_zone"].items() if z != "HVLA")
     assert a["meta"]["smoothing"] == "zero-phase"
+    # two streams from one seed window differ for the FCRBM, never for repeat-last
+    assert gen["seed_variety"] > 0.05 and still["seed_variety"] == pytest.approx(0.0, abs=1e-6)
     recognised = {c["name"]: c["recognised"] for c in gen["clips"]}
     assert len({tuple(v) for v in recognised.values()}) == len(recognised)  # streams differ
 

@@ -24,7 +24,7 @@ from affectmotion.evaluate.features import window_features
 from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.generate.export import reference_bone_lengths, rows_to_motion
 from affectmotion.generate.feet import clean_motions, foot_reference
-from affectmotion.generate.sampler import DEFAULT_GIBBS, generate
+from affectmotion.generate.sampler import DEFAULT_GIBBS, Sampler, generate
 from affectmotion.generate.seeding import pick_seed
 from affectmotion.generate.smoothing import Smoothing, smooth_rows
 from affectmotion.mocap.positions import PointMotion
@@ -80,6 +80,12 @@ class Predictor:
         """``values`` (B, T, L) public context -> (rows (B, T, D), seeds (B, N, D), starts)."""
         raise NotImplementedError
 
+    def from_seeds(
+        self, checkpoint: Checkpoint, values: np.ndarray, seeds: np.ndarray, rngs: Rngs
+    ) -> np.ndarray:
+        """Rows (B, T, D) for ``values`` (B, T, L) continuing the given ``seeds`` (B, N, D)."""
+        raise NotImplementedError
+
 
 class GibbsPredictor(Predictor):
     """The checkpoint's own model (FCRBM or CRBM) through the project's sampler."""
@@ -101,6 +107,13 @@ class GibbsPredictor(Predictor):
         )
         return gen.rows, gen.seed_rows, gen.starts
 
+    def from_seeds(
+        self, checkpoint: Checkpoint, values: np.ndarray, seeds: np.ndarray, rngs: Rngs
+    ) -> np.ndarray:
+        n_gibbs = DEFAULT_GIBBS if self.n_gibbs is None else self.n_gibbs
+        sampler = Sampler.for_checkpoint(checkpoint, n_gibbs)
+        return sampler.streams(seeds, list(rngs)).run(checkpoint.encode_context(values))
+
 
 class RowPredictor(Predictor):
     """A baseline with ``generate(seed, context)`` (RepeatLast, LinearAR) seeded like the model."""
@@ -113,9 +126,13 @@ class RowPredictor(Predictor):
         seeds = np.stack(
             [pick_seed(checkpoint, values[i, 0], rngs[i])[0] for i in range(len(values))]
         )
+        return self.from_seeds(checkpoint, values, seeds, rngs), seeds, [None] * len(values)
+
+    def from_seeds(
+        self, checkpoint: Checkpoint, values: np.ndarray, seeds: np.ndarray, rngs: Rngs
+    ) -> np.ndarray:
         z = checkpoint.encode_context(values)
-        rows = np.asarray(self.model.generate(seeds, z), dtype=np.float32)
-        return rows, seeds, [None] * len(values)
+        return np.asarray(self.model.generate(seeds, z), dtype=np.float32)
 
 
 def linear_ar_baseline(checkpoint: Checkpoint, clips: Sequence[Clip]) -> RowPredictor:
@@ -196,6 +213,37 @@ def zone_set(
         GeneratedClip(m, {"valence": float(v[i]), "arousal": float(a[i])}, names[i], predictor.name)
         for i, m in enumerate(motions)
     ]
+
+
+def seed_pairs(
+    checkpoint: Checkpoint,
+    predictor: Predictor,
+    zones: Sequence[str],
+    pairs: int,
+    n_frames: int,
+    rng: np.random.Generator,
+    smoothing: Smoothing | str = "zero-phase",
+    feet: bool = True,
+) -> list[GeneratedClip]:
+    """``pairs`` pairs of clips per zone, the two of a pair continuing the same seed window
+    with their own random draws (consecutive clips): how much a model varies from one start."""
+    clips: list[GeneratedClip] = []
+    for zone in zones:
+        v, a = zone_centre(zone)
+        values = _context_values(checkpoint, np.float32(v), np.float32(a))
+        values = np.broadcast_to(values, (2, n_frames, values.shape[-1])).astype(np.float32)
+        for k in range(pairs):
+            g_seed, g_a, g_b = rng.spawn(3)
+            seed = pick_seed(checkpoint, values[0, 0], g_seed)[0]
+            seeds = np.stack([seed, seed]).astype(np.float32)
+            rows = predictor.from_seeds(checkpoint, values, seeds, [g_a, g_b])
+            rows = smooth_rows(rows, seeds, checkpoint.fps, smoothing)
+            names = [f"{predictor.name}_{zone}_pair{k:02d}{s}" for s in "ab"]
+            motions = _motions(checkpoint, rows, seeds, [None, None], names, feet)
+            labels = {"valence": float(v), "arousal": float(a)}
+            pair = zip(motions, names, strict=True)
+            clips += [GeneratedClip(m, labels, n, predictor.name) for m, n in pair]
+    return clips
 
 
 def transition_set(

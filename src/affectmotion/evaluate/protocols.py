@@ -28,7 +28,13 @@ from affectmotion.evaluate import generation as G
 from affectmotion.evaluate.assembly import assemble_report, set_plot_data, summary_lines
 from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.evaluate.report import write_report
-from affectmotion.evaluate.scoring import Reference, build_reference, score_clips, score_recorded
+from affectmotion.evaluate.scoring import (
+    Reference,
+    build_reference,
+    score_clips,
+    score_recorded,
+    seed_variety,
+)
 from affectmotion.evaluate.table import ClipFeatures, featurise
 from affectmotion.mocap.files import read_motion
 from affectmotion.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
@@ -40,6 +46,9 @@ from affectmotion.training import train_crbm_baseline, train_mlp_baseline, train
 DEFAULT_CORPUS = "bandai-walk"
 BASELINES = ("repeat-last", "linear-ar")
 ALL_BASELINES = (*BASELINES, "crbm", "mlp")
+#: pairs of clips per zone continuing one seed window each, and their length (seed variety)
+VARIETY_PAIRS = 2
+VARIETY_SECONDS = 4.0
 #: seconds of a transition stream: the first zone held, the ramp, the second zone held
 TRANSITION_HOLD_S, TRANSITION_RAMP_S, TRANSITION_AFTER_S = 4.0, 1.0, 5.0
 #: the shipped MLP baseline of the default model (next to it in the package), and the steps an
@@ -360,6 +369,11 @@ def evaluate_model(
         table = featurise(clips, progress=progress, desc=f"{pred.name} features")
         sets.append(score_clips(ref, table, rng, pred.name, progress))
         tables[pred.name] = table
+        pairs = G.seed_pairs(
+            source, pred, zones, VARIETY_PAIRS, round(VARIETY_SECONDS * fps), prng.spawn(1)[0],
+            smoothing, feet,
+        )  # fmt: skip
+        sets[-1]["seed_variety"] = seed_variety(ref, featurise(pairs, desc="variety features"))
     transitions = []
     if gen.transitions > 0:
         hold, ramp, after = TRANSITION_HOLD_S, TRANSITION_RAMP_S, TRANSITION_AFTER_S

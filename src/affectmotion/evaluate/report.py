@@ -129,6 +129,7 @@ SUMMARY_COLUMNS = (
     ("valid", ("valid_fraction",)),
     ("diversity", ("diversity",)),
     ("multimodality", ("multimodality",)),
+    ("seed variety", ("seed_variety",)),
 )
 ZONE_COLUMNS = (
     ("clips", ("n_clips",)),
@@ -248,7 +249,9 @@ def render_html(report: Mapping, plots: Mapping[str, str | None]) -> str:
         "Hellinger distances (H) and foot skating. Jerk ratio, skate ratio: the set's mean "
         "over the recordings' of the same zone (1 is the recordings' own level; 'worst' is the "
         "highest zone); stalled: the share of 1-s windows whose root-relative joint speed is "
-        "under a tenth of the zone's recorded speed.</p>"
+        "under a tenth of the zone's recorded speed; seed variety: the feature distance "
+        "between two clips that continue the same seed window (0: the same clip every "
+        "time).</p>"
     )
     parts.append(_summary_table(sets))
     for key, title in (

@@ -193,6 +193,20 @@ def _clip_means(table: ClipFeatures, z: np.ndarray) -> np.ndarray:
     return np.asarray(rows) if rows else np.zeros((0, z.shape[1]))
 
 
+def seed_variety(ref: Reference, pairs: ClipFeatures) -> float:
+    """Mean distance, in the recordings' standardised feature space, between the two clips of
+    each pair (consecutive clips continuing one seed window, see
+    :func:`~affectmotion.evaluate.generation.seed_pairs`): 0 for a model that makes the same
+    clip from the same start."""
+    z = ref.z(pairs.x)
+    dists = []
+    for c in range(0, pairs.n_clips - 1, 2):
+        a, b = pairs.clip == c, pairs.clip == c + 1
+        if a.any() and b.any():
+            dists.append(float(np.linalg.norm(z[a].mean(axis=0) - z[b].mean(axis=0))))
+    return float(np.mean(dists)) if dists else float("nan")
+
+
 def _skating(skate: Sequence[M.FootSkate]) -> dict[str, float]:
     """The mean foot-skating figures of a set's clips."""
     return {

@@ -29,8 +29,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import filtfilt
 
 from affectmotion.atomic import atomic_write_text
+from affectmotion.generate.smoothing import Smoothing
 from affectmotion.mocap.contacts import (
     ContactThresholds,
     FootContacts,
@@ -337,6 +339,45 @@ def apply_to_rotations(
     return values, joints, local
 
 
+def smooth_leg_channels(
+    skeleton: Skeleton,
+    values: np.ndarray,
+    chains: tuple[LegChain, LegChain],
+    holds: list[np.ndarray],
+    fps: float,
+    knee_range: tuple[float, float] | None = None,
+) -> np.ndarray:
+    """The hip, knee and ankle rotation channels of each leg low-passed as generated rows are
+    (:mod:`~affectmotion.generate.smoothing`, zero-phase) except where its foot is held
+    (``holds``: (N,) pin weight per leg, 1 = held exactly): the pins' blends otherwise put back
+    the jerk the rows' smoothing took out (a toe-off snaps the leg within a few frames), and a
+    held foot stays exactly where it planted; where the smoothed knee would leave ``knee_range``
+    (degrees), that leg keeps the exact solution (a frame either side blends)."""
+    if len(values) < 2:
+        return values
+    b, a = Smoothing("zero-phase").coefficients(fps)
+    out = np.array(values, dtype=np.float64, copy=True)
+    for chain, hold in zip(chains, holds, strict=True):
+        cols = np.concatenate(
+            [skeleton.rotation_columns(j) for j in (chain.hip, chain.knee, chain.ankle)]
+        )
+        exact = out[:, cols]
+        smooth = filtfilt(b, a, exact, axis=0, padlen=min(3 * len(a), len(out) - 1))
+        w = hold
+        for _ in range(2 if knee_range is not None else 1):
+            out[:, cols] = smooth + w[:, None] * (exact - smooth)
+            if knee_range is None:
+                break
+            pos = Motion(skeleton, out, fps).positions()
+            angle = knee_angles(pos[:, chain.hip], pos[:, chain.knee], pos[:, chain.ankle])
+            bad = (angle < knee_range[0]) | (angle > knee_range[1])
+            if not bad.any():
+                break
+            near = np.convolve(bad.astype(float), np.ones(5), mode="same")
+            w = np.maximum(hold, np.clip(near, 0.0, 1.0))
+    return out
+
+
 @dataclass
 class CleanedFeet:
     """A motion with its feet cleaned, and the contacts found in it."""
@@ -375,7 +416,7 @@ def clean_feet(
     contacts = detect_contacts(points, roles, motion.fps, leg=ref.leg, thresholds=thresholds)
     blend = blend_frames(motion.fps)
     across = points[:, roles["hip_l"]] - points[:, roles["hip_r"]]
-    legs, labels = [], contacts.points.copy()
+    legs, holds, labels = [], [], contacts.points.copy()
     min_frames = max(1, round((thresholds or ContactThresholds()).min_seconds * motion.fps))
     for side, chain in enumerate(chains):
         ka, kt = 2 * side, 2 * side + 1
@@ -403,6 +444,7 @@ def clean_feet(
         leg = (points[:, chain.hip], points[:, chain.knee], ankle, toe)
         a, t = foot_targets(leg, pa, pt, wa, wt, floor, ref.knee_range[1] - HOLD_MARGIN)
         legs.append(solve_targets(points, chain, a, t, ref, across, side))
+        holds.append(np.maximum(wa, wt))
     if isinstance(motion, PointMotion):
         out = points
         for chain, leg in zip(chains, legs, strict=True):
@@ -414,6 +456,8 @@ def clean_feet(
         sk = motion.skeleton
         rot_world, _ = sk.world_transforms(motion.values)
         values, _, _ = apply_to_rotations(sk, motion.values, rot_world, chains, legs)
+        limit = (ref.knee_range[0], ref.knee_range[1])
+        values = smooth_leg_channels(sk, values, chains, holds, motion.fps, limit)
         cleaned = Motion(sk, values, motion.fps, motion.name, motion.source)
     return CleanedFeet(cleaned, FootContacts(labels))
 
