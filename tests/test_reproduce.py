@@ -24,6 +24,13 @@ def test_reproduce_paper_writes_every_section(data_root: Path, tmp_path: Path) -
     assert report["transition_model"].endswith("fcrbm-bandai-walk-2000.npz")  # the paper's V.B
     zones = {z["zone"] for z in report["V.A"]}
     assert {"HVHA", "NVNA", "LVLA", "HVLA"} <= zones
+    # the baselines beside the model, zone by zone
+    base = report["V.A_baselines"]
+    assert list(base) == ["repeat-last", "linear-ar", "mlp"]
+    order = [z["zone"] for z in report["V.A"]]
+    assert all([r["zone"] for r in rows] == order for rows in base.values())
+    mlp = {r["zone"]: r["recognised"] for r in base["mlp"]}
+    assert mlp["NVHA"][1] > mlp["NVLA"][1]  # the MLP follows arousal too
     assert len(report["V.B"]) == 4
     for t in report["V.B"]:
         assert read_bvh(out / f"V.B_{t['transition']}.bvh").n_frames == 300
@@ -50,6 +57,7 @@ def test_reproduce_paper_writes_every_section(data_root: Path, tmp_path: Path) -
     md = (out / "report.md").read_text()
     for heading in ("V.A Expressivity", "V.B Transitions", "V.C Extrapolation", "V.D Validation"):
         assert heading in md
+    assert "| zone | generated | repeat-last | linear-ar | mlp |" in md
     assert "Cronbach's alpha 0.89" in md  # the paper's figure stands next to ours
     vb = md.split("## V.B Transitions")[1].split("## V.C")[0]
     assert "fcrbm-bandai-walk-2000.npz" in vb  # the report says which model made V.B

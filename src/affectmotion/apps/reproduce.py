@@ -27,6 +27,8 @@ from affectmotion.corpus import Clip, load_corpus
 from affectmotion.errors import ConfigError
 from affectmotion.evaluate.body import DEFAULT_FPS
 from affectmotion.evaluate.features import FEATURE_NAMES
+from affectmotion.evaluate.generation import zone_set
+from affectmotion.evaluate.protocols import baseline_predictors
 from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.evaluate.scoring import build_reference
 from affectmotion.evaluate.table import featurise
@@ -161,6 +163,9 @@ def reproduce_paper(
             }
         )
     report["V.A"] = rows
+    report["V.A_baselines"] = _baselines(
+        model_path, ckpt, recorded, rec, zones, clips_per_zone, frames, seed, progress
+    )
     grid = [c for c in gen_clips if c.name.endswith("_0")]
     render_clips(
         [RenderClip.from_motion(c.motion, title=c.name[:4]) for c in grid],
@@ -235,6 +240,41 @@ def reproduce_paper(
     atomic_write_text(out / "report.json", json.dumps(report, indent=2))
     atomic_write_text(out / "report.md", report_markdown(report))
     return report
+
+
+def _baselines(
+    model_path: Path,
+    ckpt: Checkpoint,
+    recorded: Sequence[Clip],
+    rec: AffectRecogniser,
+    zones: Sequence[str],
+    per_zone: int,
+    frames: int,
+    seed: int,
+    progress: bool,
+) -> dict[str, list[dict[str, Any]]]:
+    """V.A for the model's baselines (repeat-last, linear AR, the shipped MLP for the default
+    model), made as ``generate`` writes clips, from their own generator (``[seed, 5]``): per
+    zone the recognised (valence, arousal) and the walking speed."""
+    out = {}
+    rng = np.random.default_rng([seed, 5])
+    for pred, source in baseline_predictors(model_path, ckpt, recorded):
+        clips = zone_set(source, pred, zones, per_zone, frames, rng.spawn(1)[0])
+        table = featurise(clips, progress=progress, desc=f"V.A {pred.name} features")
+        rows = []
+        for zone in zones:
+            idx = [i for i, c in enumerate(clips) if c.zone == zone]
+            rated = np.array([_rate(rec, table, i) for i in idx])
+            speed = float(np.mean([walking_speed(clips[i].motion).mean() for i in idx]))
+            rows.append(
+                {
+                    "zone": zone,
+                    "recognised": np.nanmean(rated, axis=0).round(3).tolist(),
+                    "walking_speed": round(speed, 1),
+                }
+            )
+        out[pred.name] = rows
+    return out
 
 
 def pick_recorded(recorded: Sequence[Clip], n: int, rng: np.random.Generator) -> list[int]:

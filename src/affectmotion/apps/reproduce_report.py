@@ -35,6 +35,25 @@ def report_markdown(r: dict[str, Any]) -> str:
             f"| {z['zone']} | {_fmt(z['commanded'])} | {_fmt(z['recognised_generated'])} | "
             f"{z['walking_speed_generated']} | {z['walking_speed_recorded'] or '-'} |"
         )
+    base = r.get("V.A_baselines") or {}
+    if base:
+        names = list(base)
+        lines += [
+            "",
+            "The same zones from the baselines (made as `generate` writes clips): recognised "
+            "(valence, arousal) and walking speed.",
+            "",
+            "| zone | generated | " + " | ".join(names) + " |",
+            "| --- | --- | " + " | ".join("---" for _ in names) + " |",
+        ]
+        for k, z in enumerate(r["V.A"]):
+            cells = [
+                f"{_fmt(base[n][k]['recognised'])} {base[n][k]['walking_speed']}" for n in names
+            ]
+            lines.append(
+                f"| {z['zone']} | {_fmt(z['recognised_generated'])} "
+                f"{z['walking_speed_generated']} | " + " | ".join(cells) + " |"
+            )
     lines += [
         "",
         "![zones](V.A_zones.png)",

@@ -255,16 +255,38 @@ def default_baselines(model: Path) -> tuple[str, ...]:
     return (*BASELINES, *(("mlp",) if fits else ()))
 
 
-def _shipped_mlp(model: Path, gen: GenerationSettings) -> Path | None:
-    """The shipped MLP when the baselines name ``mlp`` without ``mlp_steps`` and ``model`` is
-    the default model (None otherwise, or when it is not installed)."""
-    if "mlp" not in gen.baselines or gen.mlp_steps is not None:
-        return None
+def shipped_mlp_for(model: str | Path) -> Path | None:
+    """The shipped MLP baseline when ``model`` is the default model it was trained from
+    (None for any other model, or when it is not installed)."""
     default = default_model_path()
     shipped = default.parent / SHIPPED_MLP
     if Path(model).resolve() != default.resolve() or not shipped.is_file():
         return None
     return shipped
+
+
+def baseline_predictors(
+    model: str | Path, ckpt: Checkpoint, clips: Sequence[Clip]
+) -> list[tuple[G.Predictor, Checkpoint]]:
+    """The default baselines of ``model`` as (predictor, checkpoint it runs on): repeat-last,
+    linear AR fitted on ``clips`` (the checkpoint's training clips among them) and, for the
+    default model, the shipped MLP."""
+    out: list[tuple[G.Predictor, Checkpoint]] = [
+        (G.repeat_last_baseline(ckpt), ckpt),
+        (G.linear_ar_baseline(ckpt, clips), ckpt),
+    ]
+    mlp = shipped_mlp_for(model)
+    if mlp is not None:
+        out.append((G.GibbsPredictor("mlp"), _load_mlp(mlp)))
+    return out
+
+
+def _shipped_mlp(model: Path, gen: GenerationSettings) -> Path | None:
+    """The shipped MLP when the baselines name ``mlp`` without ``mlp_steps`` and ``model`` is
+    the default model (None otherwise, or when it is not installed)."""
+    if "mlp" not in gen.baselines or gen.mlp_steps is not None:
+        return None
+    return shipped_mlp_for(model)
 
 
 def _mlp_baseline(
