@@ -35,14 +35,14 @@ def ckpt(data_root: Path):
 def test_agent_steps_give_exactly_the_frames_of_batch_generation(ckpt, schedule, smoothing) -> None:
     T = 30
     gen = generate(ckpt, schedule, T, rng=1234, n_gibbs=GIBBS, smoothing=smoothing)
-    agent = Agent(ckpt, rng=1234, n_gibbs=GIBBS, smoothing=smoothing)
+    agent = Agent(ckpt, rng=1234, n_gibbs=GIBBS, smoothing=smoothing, feet=False)
     values = schedule.values(T)
     poses = [agent.step(*values[t]) for t in range(T)]
     rows = np.stack([p.row for p in poses])
     assert np.array_equal(rows, gen.rows[0])  # bit for bit
     assert agent.zone == gen.zones[0] and agent.frame == T
     # the poses are those of the exported clip
-    motion = generation_motions(ckpt, gen)[0]
+    motion = generation_motions(ckpt, gen, feet=False)[0]
     pos = motion.positions(include_end_sites=True)
     np.testing.assert_allclose(np.stack([p.positions for p in poses]), pos, atol=1e-6)
     np.testing.assert_allclose(np.stack([p.channels for p in poses]), motion.values, atol=1e-6)
@@ -145,10 +145,10 @@ def test_position_models_give_point_poses(data_root: Path) -> None:
     ck = random_positions_checkpoint(data_root)
     sched = transition([0, 0], [1, -1], hold=3, frames=6)
     gen = generate(ck, sched, 12, rng=4, n_gibbs=GIBBS, smoothing="causal")
-    agent = Agent(ck, rng=4, n_gibbs=GIBBS)
+    agent = Agent(ck, rng=4, n_gibbs=GIBBS, feet=False)
     poses = [agent.step(*v) for v in sched.values(12)]
     assert np.array_equal(np.stack([p.row for p in poses]), gen.rows[0])
-    want = generation_motions(ck, gen)[0].positions
+    want = generation_motions(ck, gen, feet=False)[0].positions
     np.testing.assert_allclose(np.stack([p.positions for p in poses]), want, atol=1e-6)
     assert poses[0].rotations is None and poses[0].channels is None
     np.testing.assert_allclose(poses[-1].root_position, want[-1, 0], atol=1e-6)

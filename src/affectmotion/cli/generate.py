@@ -4,7 +4,7 @@
         [--to-valence V2] [--to-arousal A2] [--hold H] [--transition K]
         [--schedule FILE.csv] [--seed S] [--gibbs 30] [--count C]
         [--format bvh|glb|gltf|csv|npy] [--bvh-layout standard|source] [--seed-clip CLIP.bvh]
-        [--context NAME=VALUE ...]
+        [--context NAME=VALUE ...] [--movement TYPE] [--turn DEG_PER_S | --path PATH.csv]
 
 Without ``--model`` the packaged pretrained model is used. ``--hold`` and ``--transition`` are
 frames, or seconds with an ``s`` suffix (``2s``). ``--count C`` writes ``OUT_000.bvh`` ...
@@ -106,6 +106,10 @@ def build_schedule(
     from affectmotion.generate.schedule import Schedule, read_schedule, transition
 
     extra = _extra_context(args.context)
+    if getattr(args, "movement", None):
+        from affectmotion.corpus.movement import movement_units
+
+        extra.update(movement_units(names, args.movement, "--movement"))
     unknown = sorted(set(extra) - set(names))
     if unknown:
         raise ConfigError(
@@ -120,7 +124,9 @@ def build_schedule(
                 "--schedule replaces --valence/--arousal and --to-valence/--to-arousal/--hold/"
                 "--transition: give one or the other"
             )
-        sched = read_schedule(args.schedule)
+        from affectmotion.generate.schedule import with_movement_units
+
+        sched = with_movement_units(read_schedule(args.schedule), names)
         n = args.frames if args.frames is not None else sched.length
         keep = [nm for nm in names if nm not in implied or nm in extra or nm in sched.names]
         return sched.select(keep, extra), n
@@ -167,12 +173,31 @@ def extrapolation_notice(names: tuple[str, ...], points: np.ndarray) -> str | No
     )
 
 
+def _turn(args: argparse.Namespace, ckpt, n_frames: int, fps: float) -> np.ndarray | None:
+    """The turn per frame of ``--turn`` or the schedule's ``turn`` column (None: no turn)."""
+    from affectmotion.generate.steering import turn_per_frame
+
+    return turn_per_frame(args.turn, args.schedule, n_frames, fps)
+
+
+def _switches(ckpt, schedule, n_frames: int) -> bool:
+    """True when the schedule changes a movement model's movement type (generate/switching.py)."""
+    from affectmotion.generate.schedule import context_array
+    from affectmotion.generate.switching import movement_changes
+
+    if not any(n.startswith("movement:") for n in ckpt.context.names):
+        return False
+    return movement_changes(ckpt, context_array(ckpt, schedule, n_frames, 1)[0])
+
+
 def cmd_generate(args: argparse.Namespace) -> int:
     from affectmotion.generate.export import ROTATION_FORMATS, export_generation, format_of
     from affectmotion.generate.sampler import Sampler, generate
     from affectmotion.model.checkpoint import load_checkpoint
 
     check_bounds(args.frames, args.count, args.gibbs)  # before anything is read or allocated
+    if args.path and (args.count != 1 or args.turn is not None or args.seed_clip):
+        raise ConfigError("--path steers one clip: it takes no --count, --turn or --seed-clip")
     path = _model_path(args)
     ckpt = load_checkpoint(path)
     rep = ckpt.representation
@@ -205,27 +230,47 @@ def cmd_generate(args: argparse.Namespace) -> int:
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % (2**32))
     if args.paper:
-        args.no_guard, args.smoothing = True, "none"
+        args.no_guard, args.smoothing, args.no_foot_ik = True, "none", True
     guard = None if args.no_guard else DEFAULT_GUARD
     sampler = Sampler.for_checkpoint(ckpt, n_gibbs=args.gibbs, guard=guard)
-    gen = generate(
-        ckpt,
-        schedule,
-        n_frames,
-        count=args.count,
-        rng=seed,
-        seed_motion=seed_motion,
-        sampler=sampler,
-        progress=not args.quiet,
-        smoothing=args.smoothing,
-    )
+    if args.path:
+        from affectmotion.generate.following import follow_path
+
+        gen = follow_path(
+            ckpt, schedule, n_frames, args.path, rng=seed, movement=args.movement, sampler=sampler
+        )
+    elif _switches(ckpt, schedule, n_frames) and not args.seed_clip:
+        from affectmotion.generate.following import generate_switching
+
+        gen = generate_switching(
+            ckpt, schedule, n_frames, args.count, seed, sampler, smoothing=args.smoothing
+        )
+    else:
+        gen = generate(
+            ckpt,
+            schedule,
+            n_frames,
+            count=args.count,
+            rng=seed,
+            seed_motion=seed_motion,
+            sampler=sampler,
+            progress=not args.quiet,
+            smoothing=args.smoothing,
+        )
+    turn = None if args.path else _turn(args, ckpt, n_frames, fps)
+    if turn is not None:
+        from affectmotion.generate.steering import steer_rows
+
+        gen.rows = np.stack([steer_rows(ckpt, r, turn) for r in gen.rows])
     if not np.all(np.isfinite(gen.rows)):
         bad = [i for i in range(gen.n_streams) if not np.all(np.isfinite(gen.rows[i]))]
         raise ConfigError(
             f"{path}: the model diverged (NaN or infinity) in clip(s) {bad}; this model is not "
             "stable for this state: try another state, fewer frames, or a better trained model"
         )
-    paths = export_generation(ckpt, gen, args.out, fmt, layout=args.bvh_layout)
+    paths = export_generation(
+        ckpt, gen, args.out, fmt, layout=args.bvh_layout, feet=not args.no_foot_ik
+    )
     if not args.quiet:
         zones = sorted({z for z in gen.zones if z})
         seeded = f"seeded from zone {', '.join(zones)}" if zones else "seeded from the clip"
@@ -236,6 +281,15 @@ def cmd_generate(args: argparse.Namespace) -> int:
             f"{seeded})",
             file=sys.stderr,
         )
+        from affectmotion.generate.feet import contacts_path
+
+        if not args.no_foot_ik and contacts_path(paths[0]).exists():
+            print(
+                f"feet planted by leg IK; contacts per frame in {contacts_path(paths[0])}"
+                + (" ..." if len(paths) > 1 else "")
+                + " (--no-foot-ik: the model's legs as they are)",
+                file=sys.stderr,
+            )
     return 0
 
 
@@ -275,6 +329,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="+",
         metavar="NAME=VALUE",
         help="constant values of extra context dimensions the model has",
+    )
+    p.add_argument(
+        "--movement",
+        metavar="TYPE",
+        help="movement type of a model with a movement context (bandai-locomotion: walk, "
+        "walk-back, walk-left, walk-right, run, dash; default walk; a schedule's movement "
+        "column overrides it)",
+    )
+    p.add_argument(
+        "--turn",
+        type=_number,
+        metavar="DEG_PER_S",
+        help="turn the path and heading by this many degrees per second (+ left) beyond what "
+        "the model does (a schedule's turn column gives it per keyframe)",
+    )
+    p.add_argument(
+        "--path",
+        metavar="PATH.csv",
+        help="follow a path of x,z waypoints (CSV with header x,z, in the model's units: cm "
+        "for Bandai) from the origin, turning towards it, in the movement of --movement or "
+        "the schedule (one clip, live agent smoothing; ends at the path's end or after "
+        "--frames)",
     )
     p.add_argument(
         "--frames",
@@ -321,7 +397,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--paper",
         action="store_true",
-        help="the paper's procedure exactly: --smoothing none and --no-guard",
+        help="the paper's procedure exactly: --smoothing none, --no-guard and --no-foot-ik",
+    )
+    p.add_argument(
+        "--no-foot-ik",
+        dest="no_foot_ik",
+        action="store_true",
+        help="keep the model's legs as they are (default: feet in contact with the floor are "
+        "planted by two-bone leg IK and each clip's contacts are written to OUT.contacts.csv: "
+        "frame,left,right,left_ankle,left_toe,right_ankle,right_toe, 1 = in contact)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=cmd_generate)

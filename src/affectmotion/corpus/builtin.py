@@ -1,5 +1,6 @@
-"""Built-in corpora found under a data root: ``bandai-walk``, ``bandai-all``, ``moda-bvh``,
-``moda-positions``; and :func:`load_corpus`, which also takes a user's CSV manifest."""
+"""Built-in corpora found under a data root: ``bandai-walk``, ``bandai-all``,
+``bandai-locomotion``, ``moda-bvh``, ``moda-positions``; and :func:`load_corpus`, which also
+takes a user's CSV manifest."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from affectmotion.affect import zone_centre
 from affectmotion.corpus.annotation import read_annotation
 from affectmotion.corpus.clip import Clip
 from affectmotion.corpus.manifest import load_manifest
+from affectmotion.corpus.movement import LOCOMOTION, MOVEMENT
 from affectmotion.errors import DataNotFoundError
 from affectmotion.mocap.bvh import read_bvh
 from affectmotion.mocap.positions import PointMotion, read_position_csv
@@ -59,6 +61,8 @@ def _bandai_clip(path: Path, fps: float | None, table: dict[str, tuple[float, fl
         "dataset": f"bandai-{m['ds']}",
         "take": m["take"],
     }
+    if m["content"] in LOCOMOTION:
+        labels[MOVEMENT] = m["content"]
     # dataset-2's takes are separate recordings; dataset-1's two takes are grouped by take id
     return Clip(motion, labels, path.stem, group=f"bandai-{m['ds']}-take{m['take']}")
 
@@ -119,9 +123,23 @@ def _load_moda_positions(root: Path, fps: float | None, progress: bool) -> list[
     return clips
 
 
+def _load_locomotion(root: Path, fps: float | None, progress: bool) -> list[Clip]:
+    """Bandai dataset-1's locomotion takes (walk, walk-back, walk-left, walk-right, run, dash)
+    of the affect-annotated styles, each labelled with its ``movement`` type."""
+    table = read_annotation()
+    d1 = _require(root / "bandai" / "dataset-1" / "data", "Bandai dataset-1")
+    files = []
+    for p in sorted(d1.glob("dataset-1_*.bvh")):
+        m = BANDAI_NAME.match(p.stem)
+        if m and m["content"] in LOCOMOTION and m["style"] in table:
+            files.append(p)
+    return [_bandai_clip(p, fps, table) for p in tqdm(files, "reading", disable=not progress)]
+
+
 CORPORA: dict[str, Callable[[Path, float | None, bool], list[Clip]]] = {
     "bandai-walk": lambda root, fps, pr: _load_bandai(root, fps, True, pr),
     "bandai-all": lambda root, fps, pr: _load_bandai(root, fps, False, pr),
+    "bandai-locomotion": _load_locomotion,
     "moda-bvh": _load_moda_bvh,
     "moda-positions": _load_moda_positions,
 }

@@ -24,11 +24,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from affectmotion.corpus.movement import movement_context, movement_types
 from affectmotion.errors import ConfigError
 from affectmotion.generate.export import rows_to_motion
+from affectmotion.generate.livefeet import LiveFeet
 from affectmotion.generate.sampler import UNSET, Sampler, Unset, sampler_for, stream_rngs
 from affectmotion.generate.seeding import pick_seed, root_start_of_end, seed_rows_from_motion
 from affectmotion.generate.smoothing import CausalFilter, Smoothing, smoothing_of
+from affectmotion.generate.steering import Steering
+from affectmotion.generate.switching import MovementSwitch
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
 from affectmotion.model.checkpoint import Checkpoint
@@ -125,7 +129,9 @@ class Crowd:
 
     ``smoothing`` filters what the agents show (``causal``, the default: a low-pass with about
     one frame of delay and no look-ahead, see :mod:`~affectmotion.generate.smoothing`;
-    ``none``: the model's own frames); the model is always conditioned on its raw frames."""
+    ``none``: the model's own frames); the model is always conditioned on its raw frames.
+    ``feet`` (default True) plants the feet of the poses, causally (0 frames of latency; see
+    :mod:`~affectmotion.generate.livefeet`); False gives the decoded frames as they are."""
 
     def __init__(
         self,
@@ -141,6 +147,7 @@ class Crowd:
         poses: bool = True,
         guard: float | Unset | None = UNSET,
         smoothing: Smoothing | str | None = "causal",
+        feet: bool = True,
     ) -> None:
         if int(n_agents) < 0:
             raise ConfigError(f"a crowd needs >= 0 agents, got {n_agents}")
@@ -155,6 +162,8 @@ class Crowd:
             if checkpoint.representation is None:
                 raise ConfigError("the checkpoint has no fitted representation: cannot make poses")
             self.steps = checkpoint.representation.stepwise()
+        # planted feet, decided frame by frame (generate/livefeet.py); None: the decoded frames
+        self.feet = LiveFeet.for_checkpoint(checkpoint, self.steps) if feet and self.steps else None
         self.record = bool(record)
         self._seed_clip: tuple[np.ndarray, RootStart] | None = None
         if seed_motion is not None:
@@ -307,6 +316,8 @@ class Crowd:
         if len(self) == 0:
             return self._poses(self.steps.empty(), np.zeros((0, self.D), np.float32))
         frame, self.track = self.steps.step(rows, self.track)
+        if self.feet is not None:
+            frame = self.feet.apply(frame, self.frames == 1, self.members)
         return self._poses(frame, rows)
 
     def _poses(self, frame: FramePoses, rows: np.ndarray) -> Poses:
@@ -336,7 +347,8 @@ class Crowd:
         return np.stack(r) if r else np.zeros((0, self.D), np.float32)
 
     def motion(self, index: int, name: str = "agent") -> Motion | PointMotion:
-        """Agent ``index``'s recorded frames as a motion (the same as the poses it returned)."""
+        """Agent ``index``'s recorded frames as a motion (the poses it returned, before their
+        live foot cleaning; :func:`~affectmotion.generate.feet.clean_feet` cleans it offline)."""
         m = self.members[index]
         return rows_to_motion(self.checkpoint, self.rows(index), m.anchor, m.start, name)
 
@@ -362,6 +374,7 @@ class Agent:
         sampler: Sampler | None = None,
         stream: int = 0,
         smoothing: Smoothing | str | None = "causal",
+        feet: bool = True,
     ) -> None:
         if int(stream) < 0:
             raise ConfigError(f"stream must be >= 0, got {stream}")
@@ -376,6 +389,7 @@ class Agent:
             record,
             sampler,
             smoothing=smoothing,
+            feet=feet,
         )
 
     @property
@@ -393,10 +407,44 @@ class Agent:
         """The model rows the next frame is conditioned on, ``(N, D)`` oldest first."""
         return self.crowd.past[0].reshape(self.crowd.order, self.crowd.D).copy()
 
-    def step(self, valence: float, arousal: float, *extra: float) -> Pose:
+    def step(
+        self,
+        valence: float,
+        arousal: float,
+        *extra: float,
+        movement: str | None = None,
+        turn: float | None = None,
+        target: Sequence[float] | None = None,
+    ) -> Pose:
         """The next frame, generated in this state (extra context values follow in the
-        checkpoint's order; an implied one, such as a tempo model's tempo, may be left out)."""
-        return self.crowd.step(valence, arousal, *extra)[0]
+        checkpoint's order; an implied one, such as a tempo model's tempo, may be left out).
+        ``movement`` names the movement type of a model with a movement context (``walk``,
+        ``run``, ``walk-left``, ...; :mod:`affectmotion.corpus.movement`). ``turn`` (degrees/s,
+        + turns left) turns the path and heading beyond what the model does; ``target`` (x, z)
+        steers towards that point instead and, without ``movement``, picks walk, a side step
+        or walk-back for a model with a movement context (:mod:`affectmotion.generate.steering`;
+        ``self.steering`` holds the state once steered). A change of the named movement type
+        blends the model's history into a recorded window of the new type over 10 frames
+        (:mod:`affectmotion.generate.switching`; ``self.switch``)."""
+        steer: Steering | None = getattr(self, "steering", None)
+        if turn is not None or target is not None or steer is not None:
+            if steer is None or self.frame == 0:
+                steer = self.steering = Steering(self.crowd.checkpoint.fps)
+            if target is not None:
+                turn, pick = steer.towards(target, movement_types(self.crowd.coding))
+                movement = movement or pick
+        if movement is None:
+            pose = self.crowd.step(valence, arousal, *extra)[0]
+        else:  # a change of type blends the history into the new type (generate/switching.py)
+            v = movement_context(self.crowd.coding, (valence, arousal, *extra), movement)
+            switch = getattr(self, "switch", None) or MovementSwitch(self.crowd.checkpoint)
+            self.switch = switch
+            if self.frame == 0:
+                switch.start(v)
+            else:
+                self.crowd.past[0] = switch.blend(self.crowd.past[0], v)
+            pose = self.crowd.step_context(v)[0]
+        return pose if steer is None else steer.apply(pose, turn or 0.0, movement)
 
     def reset(self, start: RootStart | None = None) -> None:
         """Start over from a fresh seed window at the next step."""

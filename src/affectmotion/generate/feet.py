@@ -1,26 +1,16 @@
-"""Planted feet for generated motion: contacts detected, legs cleaned by two-bone IK, offline.
-
-:func:`clean_feet` takes a generated :class:`~affectmotion.mocap.skeleton.Motion` (joint
-rotations) or :class:`~affectmotion.mocap.positions.PointMotion` and returns it with the feet
-that are in contact (:func:`~affectmotion.mocap.contacts.detect_contacts`) held where they
-planted: each contact's ankle and toe are pinned at the contact's mean ground position, at the
-recorded planted height, and the hip-knee-ankle chain is solved analytically
-(:mod:`affectmotion.mocap.legik`: knee bent in the leg's plane, knee angle within the recorded
-range). The foot keeps its world orientation (the ankle's rotation is adjusted) unless both its
-points are planted, when it turns toward the planted toe. Pins are blended in and out over
-:data:`BLEND_SECONDS` with a smoothstep, so nothing pops; a pin is let go early where holding
-it would strain the leg (out of reach, or the model's foot drifted :data:`MAX_DRIFT` from it),
-and the labels say where feet are held. In every frame the ankle and toe are kept above the
-lowest height the recordings reach (no foot goes through the floor) and, while swinging, up to
-:data:`CLEARANCE` above their planted height (no foot skims the floor).
-Rotation motions change only the hip, knee and ankle rotations (then forward kinematics); point
-motions move the knee, ankle and foot points; no bone changes length.
-
-A :class:`FootReference` holds what the recordings say (leg length, planted and lowest heights
-of the foot points, the knee's angle range); :func:`foot_reference` reads it from a checkpoint's
-seed windows (recorded frames). :func:`write_contacts` writes the per-frame labels as a CSV
-(``frame,left,right,left_ankle,left_toe,right_ankle,right_toe``, 1 = planted). The causal
-version for live agents is :mod:`affectmotion.generate.livefeet`.
+"""Planted feet for generated motion, offline: :func:`clean_feet` takes a generated
+:class:`~affectmotion.mocap.skeleton.Motion` or :class:`~affectmotion.mocap.positions.PointMotion`
+and holds each contact's ankle and toe (:func:`~affectmotion.mocap.contacts.detect_contacts`) at
+the contact's mean ground position and the recorded planted height, the hip-knee-ankle chain
+solved analytically (:mod:`affectmotion.mocap.legik`, knee within the recorded range, the foot
+keeping its orientation). Pins blend in and out over :data:`BLEND_SECONDS` (smoothstep) and are
+let go early where holding them would strain the leg (out of reach, or drifted :data:`MAX_DRIFT`);
+feet stay above the recordings' lowest height and, swinging, :data:`CLEARANCE` above the planted
+one; outside the holds the new leg rotations are low-passed like the rows. Rotation motions
+change only hip, knee and ankle rotations, point motions only leg points; no bone changes length.
+:class:`FootReference` holds what the recordings say (:func:`foot_reference`: from a checkpoint's
+seed windows); :func:`write_contacts` writes the labels (``x.contacts.csv``). The causal version
+for live agents is :mod:`affectmotion.generate.livefeet`.
 """
 
 from __future__ import annotations
@@ -192,6 +182,11 @@ def drift(pin: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.hypot(pin[:, 0] - x[:, 0], pin[:, 2] - x[:, 2])
 
 
+def dilate(mask: np.ndarray, k: int) -> np.ndarray:
+    """``mask`` (F,) grown by ``k`` frames on each side (any length, even under 2k + 1)."""
+    return np.convolve(mask.astype(float), np.ones(2 * k + 1))[k : k + len(mask)] > 0
+
+
 def within(contact: np.ndarray, ok: np.ndarray, blend: int, min_frames: int) -> np.ndarray:
     """A point's contacts ``(F,)`` without the frames where its pin is out of the leg's reach
     (``ok`` False) and ``blend`` frames either side of them (so the release has blended out
@@ -199,7 +194,7 @@ def within(contact: np.ndarray, ok: np.ndarray, blend: int, min_frames: int) -> 
     lost = contact & ~ok
     if not lost.any():
         return contact
-    near = np.convolve(lost.astype(float), np.ones(2 * blend + 1), mode="same") > 0
+    near = dilate(lost, blend)
     out = contact & ~near
     for a, b in runs(out):
         if b - a < min_frames:
@@ -373,8 +368,7 @@ def smooth_leg_channels(
             bad = (angle < knee_range[0]) | (angle > knee_range[1])
             if not bad.any():
                 break
-            near = np.convolve(bad.astype(float), np.ones(5), mode="same")
-            w = np.maximum(hold, np.clip(near, 0.0, 1.0))
+            w = np.maximum(hold, dilate(bad, 2).astype(float))
     return out
 
 

@@ -7,7 +7,9 @@ first keyframe and after the last the values are held. Every schedule the toolki
 - :func:`transition`: hold one state for ``hold`` frames, then ramp linearly to another over
   ``frames`` frames, then hold the new state;
 - :func:`keyframes` / :func:`read_schedule`: any keyframes, the latter from a CSV file
-  ``frame,valence,arousal[,extra...]``.
+  ``frame,valence,arousal[,extra...]``; a ``movement`` column names a movement type per keyframe
+  (``walk``, ``run``, ...), read as the one-hot ``movement:<type>`` columns
+  (:mod:`affectmotion.corpus.movement`), so a clip blends from one movement to the next.
 
 Values are the public ones (valence and arousal in [-1, 1], the study's scale); values outside
 that range are allowed (extrapolation, "exaggeration"). ``schedule.values(n)`` gives the
@@ -28,6 +30,7 @@ import numpy as np
 
 from affectmotion.atomic import atomic_write_text
 from affectmotion.corpus.labels import finite_number
+from affectmotion.corpus.movement import MOVEMENT, PREFIX, check_movement, movement_types, unit_name
 from affectmotion.errors import ConfigError
 from affectmotion.model.checkpoint import Checkpoint
 
@@ -190,7 +193,9 @@ def read_schedule(path: str | Path) -> Schedule:
     """Read keyframes from a CSV with a header ``frame,valence,arousal[,extra...]``.
 
     One row per keyframe: an integer frame number (increasing) and a number for every other
-    column; blank lines and lines starting with ``#`` are skipped. Errors name the file and line.
+    column but ``movement``, which names a movement type (one-hot ``movement:<type>`` columns
+    over the types the file names); blank lines and lines starting with ``#`` are skipped.
+    Errors name the file and line.
     """
     path = Path(path)
     try:
@@ -202,6 +207,7 @@ def read_schedule(path: str | Path) -> Schedule:
     header: list[str] | None = None
     frames: list[int] = []
     points: list[list[float]] = []
+    moves: list[str] = []
     for line_no, line in enumerate(text.splitlines(), start=1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
@@ -236,17 +242,48 @@ def read_schedule(path: str | Path) -> Schedule:
             raise ConfigError(
                 f"{path}:{line_no}: frame {int(f)} does not come after frame {frames[-1]}"
             )
-        row = [
-            finite_number(c, f"{path}:{line_no}: {name}")
-            for name, c in zip(header[1:], cells[1:], strict=True)
-        ]
+        row = []
+        for name, c in zip(header[1:], cells[1:], strict=True):
+            if name == MOVEMENT:
+                if not c or c[0].isdigit() or c[0] in "+-.":
+                    raise ConfigError(
+                        f"{path}:{line_no}: movement {c!r} must name a movement type "
+                        "(walk, run, walk-left, ...)"
+                    )
+                moves.append(c.lower())
+                continue
+            row.append(finite_number(c, f"{path}:{line_no}: {name}"))
         frames.append(int(f))
         points.append(row)
     if header is None:
         raise ConfigError(f"{path}: empty schedule (expected a header frame,valence,arousal)")
     if not frames:
         raise ConfigError(f"{path}: the schedule has a header but no keyframes")
-    return Schedule(np.array(frames), np.array(points), tuple(header[1:]))
+    names = [n for n in header[1:] if n != MOVEMENT]
+    values = np.array(points, dtype=np.float64).reshape(len(frames), len(names))
+    if moves:
+        types = sorted(set(moves))
+        one_hot = np.array([[float(m == t) for t in types] for m in moves])
+        names += [unit_name(t) for t in types]
+        values = np.concatenate([values, one_hot], axis=1)
+    return Schedule(np.array(frames), values, tuple(names))
+
+
+def with_movement_units(schedule: Schedule, names: Sequence[str]) -> Schedule:
+    """``schedule`` with the movement units of a model's context ``names`` it leaves out at 0,
+    where it gives any movement unit (so naming ``run`` is not also the default ``walk``);
+    ConfigError, naming the choices, for a movement type the model has none for."""
+    own = movement_types(schedule.names)
+    if not own:
+        return schedule
+    for m in own:
+        check_movement(names, m, "schedule movement")
+    missing = [n for n in names if n.startswith(PREFIX) and n not in schedule.names]
+    if not missing:
+        return schedule
+    zeros = np.zeros((len(schedule.frames), len(missing)))
+    points = np.concatenate([schedule.points, zeros], axis=1)
+    return Schedule(schedule.frames, points, (*schedule.names, *missing))
 
 
 def context_array(
@@ -259,6 +296,7 @@ def context_array(
     coding = checkpoint.context
     names = tuple(coding.names)
     if isinstance(schedule, Schedule):
+        schedule = with_movement_units(schedule, names)
         given = [n for n in names if n in schedule.names or n not in coding.implied]
         values = coding.complete(schedule.select(given).values(n_frames), given)
     else:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from affectmotion.corpus.movement import movement_types, unit_name
 from affectmotion.errors import CheckpointError, ConfigError
 from affectmotion.mocap.convention import on_skeleton
 from affectmotion.mocap.positions import PointMotion
@@ -32,13 +33,31 @@ def nearest_zone(checkpoint: Checkpoint, values: np.ndarray) -> str:
     return best
 
 
+def _movement_window(
+    checkpoint: Checkpoint, contexts: np.ndarray, values: np.ndarray, rng: np.random.Generator
+) -> int | None:
+    """With a movement context (:mod:`affectmotion.corpus.movement`), a random window of the
+    zone recorded in the movement type ``values`` asks for (None: no movement context, or no
+    window of that type)."""
+    types = movement_types(checkpoint.context)
+    if not types or len(contexts) == 0:
+        return None
+    names = checkpoint.context.names
+    cols = [names.index(unit_name(m)) for m in types]
+    want = int(np.argmax(np.asarray(values)[cols]))
+    same = np.flatnonzero(np.argmax(np.asarray(contexts)[:, cols], axis=1) == want)
+    return int(same[rng.integers(len(same))]) if len(same) else None
+
+
 def pick_seed(
     checkpoint: Checkpoint, values: np.ndarray, rng: np.random.Generator
 ) -> tuple[np.ndarray, str, str]:
     """A seed window ``(N, D)`` from the zone nearest ``values``: (rows, zone, source)."""
     zone = nearest_zone(checkpoint, values)
     s = checkpoint.seeds[zone]
-    k = int(rng.integers(len(s)))
+    k = _movement_window(checkpoint, s.context, values, rng)
+    if k is None:
+        k = int(rng.integers(len(s)))
     N = int(checkpoint.model.order)
     if s.windows.shape[1] < N:
         raise CheckpointError(

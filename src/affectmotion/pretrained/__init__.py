@@ -11,6 +11,7 @@ MODELS = {
     "bandai-walk": "fcrbm-bandai-walk.npz",
     "bandai-walk-2000": "fcrbm-bandai-walk-2000.npz",
     "bandai-walk-tempo": "fcrbm-bandai-walk-tempo.npz",
+    "bandai-locomotion": "fcrbm-bandai-locomotion.npz",
     "moda-positions": "fcrbm-moda-positions.npz",
 }
 DEFAULT = "bandai-walk"
@@ -46,9 +47,9 @@ def default_model_path() -> Path:
 def resolve_model(arg: str | Path | None) -> Path:
     """A ``--model`` argument as a checkpoint path: None for the default, the name of a shipped
     model (:data:`MODELS`: ``bandai-walk``, ``bandai-walk-2000``, ``bandai-walk-tempo``,
-    ``moda-positions``) when no file of that name exists, else a path. A bare name (no folder,
-    no suffix) that is neither a file nor a shipped model is a :class:`CheckpointError` that
-    lists the shipped models."""
+    ``bandai-locomotion``, ``moda-positions``) when no file of that name exists, else a path.
+    A bare name (no folder, no suffix) that is neither a file nor a shipped model is a
+    :class:`CheckpointError` that lists the shipped models."""
     if arg is None or str(arg) == "":
         return default_model_path()
     path = Path(arg)

@@ -13,6 +13,13 @@ from pathlib import Path
 from affectmotion.affect import ContextCoding
 from affectmotion.corpus import load_corpus, phase_shifted
 from affectmotion.corpus.clip import Clip
+from affectmotion.corpus.movement import (
+    MOVEMENT,
+    add_movement_units,
+    corpus_movements,
+    expand_context,
+    with_movement_table,
+)
 from affectmotion.corpus.tempo import TEMPO, TempoScale, with_copies, with_tempo_table
 from affectmotion.errors import ConfigError
 from affectmotion.model.checkpoint import Checkpoint
@@ -43,8 +50,12 @@ def with_training_copies(
 ) -> tuple[list[Clip], TempoScale | None]:
     """``clips`` and their copies at ``data.time_scales``; with ``tempo`` in ``data.context``
     every one labelled with its tempo (in place) on the recorded clips' scale (so a copy played
-    faster gets a higher tempo than its take), and that scale (else None)."""
-    return with_copies(clips, data.time_scales, TEMPO in data.context)
+    faster gets a higher tempo than its take), and that scale (else None). With ``movement``
+    in ``data.context`` every one also gets its one-hot movement units (in place)."""
+    out, scale = with_copies(clips, data.time_scales, TEMPO in data.context)
+    if MOVEMENT in data.context:
+        add_movement_units(out, corpus_movements(out))
+    return out, scale
 
 
 def without_tempo(clips: Sequence[Clip]) -> list[Clip]:
@@ -58,6 +69,15 @@ def without_tempo(clips: Sequence[Clip]) -> list[Clip]:
 def coding_of(config: RunConfig) -> ContextCoding:
     """The context coding a run's config asks for (its tempo table still to be filled in)."""
     return ContextCoding(names=config.data.context, constant=config.model.context_constant)
+
+
+def with_movement(coding: ContextCoding, clips: Sequence[Clip]) -> ContextCoding:
+    """``coding`` with its ``movement`` name replaced by one implied unit per movement type of
+    ``clips`` (``walk`` the default where they have it); ``coding`` itself without one."""
+    if MOVEMENT not in coding.names:
+        return coding
+    names = expand_context(coding.names, corpus_movements(clips))
+    return with_movement_table(dataclasses.replace(coding, names=names))
 
 
 def with_tempo(

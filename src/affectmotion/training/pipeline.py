@@ -44,6 +44,7 @@ from affectmotion.training.clips import (
     coding_of,
     load_clips,
     training_data_of,
+    with_movement,
     with_tempo,
     with_training_copies,
     without_tempo,
@@ -99,7 +100,7 @@ def train(
         rules = {"allow_outside": allow_outside, "allow_duplicates": allow_duplicates}
         corpus, clips = clips, load_clips(clips, data_root, config.data, progress, **rules)
     clips, scale = with_training_copies(clips, config.data)
-    coding = coding_of(config)
+    coding = with_movement(coding_of(config), clips)
     prep = prepare_data(clips, coding, config.model.order, holdout=config.data.holdout)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     model = FCRBM.init(config.model.fcrbm(prep.train.n_visible, coding.n_inputs), rng, xp)

@@ -1,0 +1,224 @@
+"""Movement-type benchmarks of a model with a movement context (``bandai-locomotion``).
+
+    python benchmarks/bench_movement.py types [--model M] [--seconds 8] [--seed 0]
+    python benchmarks/bench_movement.py transitions [--model M]
+    python benchmarks/bench_movement.py path [--model M] [--radius 400]
+    python benchmarks/bench_movement.py quality [--model M]
+
+``types``: per movement type, the recordings' root velocity relative to where the figure faces
+(forward, side: + the figure's left, cm/s; :mod:`affectmotion.evaluate.movement`) and speed,
+then one generated clip per recorded zone (its centre's valence and arousal) in that movement:
+how many move in the type's direction (forward, back, left, right) and how many lie in the type's
+speed band (the recorded takes' slowest to fastest, widened by 20%). ``transitions``: walk ->
+run -> walk and walk -> walk-left -> walk, 4 s each (cuts, the switch blended:
+:mod:`affectmotion.generate.switching`), 4 seeds: the seconds until the 1-s
+moving speed reaches the slowest recorded run (or the side velocity half the recorded side
+steps'), each segment's mean speed (side velocity) over its last 3 s, and the lowest 1-s
+speed (a freeze would show as about 0), at ``--state V A`` (default 0 0). ``path``: the
+agent's path follower
+(``Agent.step(..., target=...)``) on a figure-8 of two circles of ``--radius`` cm, every
+recorded zone, 60 s: root distance to the path (mean, 95th percentile, max, cm). ``quality``:
+per type, 2 clips of 8 s per recorded zone: mean jerk (``evaluate/smoothness.py``) over the
+recordings' of that type (all zones pooled; the zone whose clips have the highest ratio to that
+pooled figure), and the share of 1-s windows whose joint speed is under a tenth of the type's
+recorded one.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from affectmotion.affect import zone_centre
+from affectmotion.corpus import load_corpus
+from affectmotion.corpus.movement import MOVEMENT, movement_types, unit_name
+from affectmotion.evaluate.movement import DIRECTION, facing_offset, root_motion
+from affectmotion.generate.export import generation_motions
+from affectmotion.generate.following import generate_switching
+from affectmotion.generate.sampler import generate
+from affectmotion.generate.schedule import Schedule
+from affectmotion.model.checkpoint import load_checkpoint
+from affectmotion.pretrained import resolve_model
+
+RECORDED = ["HVHA", "HVNA", "NVHA", "NVNA", "NVLA", "LVHA", "LVNA", "LVLA"]
+WIDEN = 0.2
+
+
+def _recordings(data: str | None) -> tuple[dict, float]:
+    clips = load_corpus("bandai-locomotion", data)
+    offset = facing_offset([c.motion for c in clips if c.labels[MOVEMENT] == "walk"])
+    by_type: dict[str, list] = {}
+    for c in clips:
+        by_type.setdefault(str(c.labels[MOVEMENT]), []).append(root_motion(c.motion, offset))
+    return by_type, offset
+
+
+def _band(rec: list) -> tuple[float, float]:
+    speeds = [r.speed for r in rec]
+    return min(speeds) * (1 - WIDEN), max(speeds) * (1 + WIDEN)
+
+
+def _schedule(ckpt, valence: float, arousal: float, keys: list[tuple[int, str]]) -> Schedule:
+    types = movement_types(ckpt.context)
+    names = ("valence", "arousal", *(unit_name(m) for m in types))
+    frames, points = [], []
+    for k, (frame, m) in enumerate(keys):
+        row = [valence, arousal, *(float(m == t) for t in types)]
+        if k:  # a cut: the previous type held up to the frame before
+            frames.append(frame - 1)
+            points.append(points[-1])
+        frames.append(frame)
+        points.append(row)
+    return Schedule(np.array(frames), np.array(points), names)
+
+
+def types(ckpt, args) -> None:
+    rec, offset = _recordings(args.data)
+    fps = ckpt.fps
+    n = int(args.seconds * fps)
+    print(f"facing offset (head heading - travel, forward walks): {np.degrees(offset):.1f} deg")
+    print(
+        "| type | recorded fwd / side / speed (cm/s) | generated fwd / side / speed | "
+        "direction | speed band | in band |"
+    )
+    print("| --- | --- | --- | --- | --- | --- |")
+    for m in movement_types(ckpt.context):
+        r = rec.get(m, [])
+        lo, hi = _band(r)
+        got = []
+        for k, zone in enumerate(RECORDED):
+            v, a = zone_centre(zone)
+            gen = generate(ckpt, _schedule(ckpt, v, a, [(0, m)]), n, rng=args.seed + k)
+            got.append(root_motion(generation_motions(ckpt, gen)[0], offset))
+        ok = sum(g.direction == DIRECTION.get(m) for g in got)
+        band = sum(lo <= g.speed <= hi for g in got)
+
+        def mean(xs: list, key: str) -> str:
+            return f"{np.mean([getattr(x, key) for x in xs]):.0f}"
+
+        print(
+            f"| {m} | {mean(r, 'forward')} / {mean(r, 'side')} / {mean(r, 'speed')} | "
+            f"{mean(got, 'forward')} / {mean(got, 'side')} / {mean(got, 'speed')} | "
+            f"{ok}/{len(got)} {DIRECTION.get(m)} | {lo:.0f}-{hi:.0f} | {band}/{len(got)} |"
+        )
+
+
+def _window_stats(motion, offset: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """1-s sliding (speed, side velocity) at every frame from 1 s on."""
+    w = int(fps)
+    sp, sd = [], []
+    for t in range(w, motion.n_frames):
+        r = root_motion(motion.slice(t - w, t), offset)
+        sp.append(r.speed)
+        sd.append(r.side)
+    return np.array(sp), np.array(sd)
+
+
+def transitions(ckpt, args) -> None:
+    rec, offset = _recordings(args.data)
+    fps = ckpt.fps
+    seg = int(4 * fps)
+    v, a = args.state
+    for first, then in (("walk", "run"), ("walk", "walk-left")):
+        if then == "run":  # the slowest recorded run
+            goal, what = min(r.speed for r in rec[then]), "speed"
+        else:  # half the recorded side steps' mean side velocity
+            goal, what = 0.5 * float(np.mean([r.side for r in rec[then]])), "side velocity"
+        reach, lowest, segs = [], [], []
+        for s in range(args.seeds):
+            sched = _schedule(ckpt, v, a, [(0, first), (seg, then), (2 * seg, first)])
+            gen = generate_switching(ckpt, sched, 3 * seg, rng=args.seed + s)
+            m = generation_motions(ckpt, gen)[0]
+            sp, sd = _window_stats(m, offset, fps)
+            t0 = seg - int(fps)  # index of the window ending at the cut
+            after = sp[t0 : t0 + seg] if then == "run" else sd[t0 : t0 + seg]
+            hit = np.flatnonzero(after >= goal)
+            reach.append(hit[0] / fps if len(hit) else np.inf)
+            lowest.append(float(sp.min()))
+            segs.append([root_motion(m.slice(k * seg + 30, (k + 1) * seg), offset)
+                         for k in range(3)])  # fmt: skip
+        key = "speed" if then == "run" else "side"
+        mean = [np.mean([getattr(x[k], key) for x in segs]) for k in range(3)]
+        print(
+            f"({v:g}, {a:g}) {first} -> {then} -> {first}: {what} reaches {goal:.0f} after "
+            + ", ".join(f"{x:.2f}" for x in reach)
+            + f" s ({args.seeds} seeds); mean {key} in the 3 segments (last 3 s each) "
+            + " / ".join(f"{x:.0f}" for x in mean)
+            + " cm/s; lowest 1-s speed "
+            + ", ".join(f"{x:.0f}" for x in lowest)
+        )
+
+
+def path(ckpt, args) -> None:
+    from affectmotion.generate.agent import Agent
+    from affectmotion.generate.steering import PathFollower, figure_eight, path_distance
+
+    fps = ckpt.fps
+    pts = figure_eight(args.radius)
+    n = int(args.path_seconds * fps)
+    print(f"figure-8 of two {args.radius:g} cm circles, {args.path_seconds:g} s per zone")
+    print("| zone | mean distance (cm) | 95th pct | max | laps | mean speed (cm/s) |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for k, zone in enumerate(RECORDED):
+        v, a = zone_centre(zone)
+        agent = Agent(ckpt, rng=args.seed + k)
+        follower = PathFollower(pts, loop=True)
+        xz = []
+        for _ in range(n):
+            pos = xz[-1] if xz else (0.0, 0.0)
+            pose = agent.step(v, a, target=follower.target(pos))
+            xz.append(np.asarray(pose.root_position, np.float64)[[0, 2]])
+        xz = np.array(xz)
+        d = path_distance(xz, pts)
+        speed = np.linalg.norm(np.diff(xz, axis=0), axis=1).mean() * fps
+        laps = follower.progress / len(follower.points)
+        print(
+            f"| {zone} | {d.mean():.0f} | {np.percentile(d, 95):.0f} | {d.max():.0f} | "
+            f"{laps:.2f} | {speed:.0f} |"
+        )
+
+
+def quality(ckpt, args) -> None:
+    from affectmotion.evaluate import smoothness as S
+    from affectmotion.evaluate.body import to_body
+
+    clips = load_corpus("bandai-locomotion", args.data)
+    print("| type | jerk ratio, zones pooled | highest zone | stalled 1-s windows |")
+    print("| --- | --- | --- | --- |")
+    for m in movement_types(ckpt.context):
+        rec = [to_body(c.motion) for c in clips if c.labels[MOVEMENT] == m]
+        rj, rs = S.mean_jerk(rec), S.mean_joint_speed(rec)
+        bodies, per = [], []
+        for k, zone in enumerate(RECORDED):
+            v, a = zone_centre(zone)
+            gen = generate(ckpt, _schedule(ckpt, v, a, [(0, m)]), 240, count=2, rng=k)
+            b = [to_body(x) for x in generation_motions(ckpt, gen)]
+            bodies += b
+            per.append((S.ratio(S.mean_jerk(b), rj), zone))
+        hi, zone = max(per)
+        print(
+            f"| {m} | {S.ratio(S.mean_jerk(bodies), rj):.2f} | {zone} {hi:.2f} | "
+            f"{S.stalled_share(bodies, rs):.2f} |"
+        )
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("what", choices=["types", "transitions", "path", "quality"])
+    p.add_argument("--model", default="bandai-locomotion")
+    p.add_argument("--data", default=None)
+    p.add_argument("--seconds", type=float, default=8.0)
+    p.add_argument("--path-seconds", dest="path_seconds", type=float, default=60.0)
+    p.add_argument("--radius", type=float, default=400.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=int, default=4, help="transitions: seeds per transition")
+    p.add_argument("--state", type=float, nargs=2, default=(0.0, 0.0), help="valence arousal")
+    args = p.parse_args()
+    ckpt = load_checkpoint(resolve_model(args.model))
+    run = {"types": types, "transitions": transitions, "path": path, "quality": quality}
+    run[args.what](ckpt, args)
+
+
+if __name__ == "__main__":
+    main()
