@@ -340,7 +340,8 @@ def test_generated_moda_csv_plays_with_the_recorded_bones(moda_csv, tmp_path, ca
     out = tmp_path / "x.csv"
     args = ["generate", "--model", "moda-positions", "--valence", "0.5", "--arousal", "0.5"]
     assert main([*args, "--frames", "90", "--seed", "1", "--out", str(out), "--quiet"]) == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.csv", "x.csv.json", "x.skel"]
+    written = sorted(p.name for p in tmp_path.iterdir())
+    assert written == ["x.contacts.csv", "x.csv", "x.csv.json", "x.skel"]
     m = read_motion(out)
     assert m.fps == 30.0 and m.n_frames == 90 and len(m.names) == 34
     recorded = np.median(np.concatenate([_lengths(r) for r in moda_csv.values()]), axis=0)

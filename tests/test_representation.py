@@ -387,18 +387,24 @@ def test_a_representation_becomes_the_kind_of_its_motions(bandai_rep, moda_csv):
 
 
 def test_shipped_checkpoints_name_the_generic_class_and_load_as_their_kind():
+    """Files written before the representation split name the generic class path
+    (bandai-walk still does, so that path stays tested); retrained ones (moda-positions) name
+    their own class. Both load as their kind."""
     from affectmotion.model.checkpoint import load_checkpoint
     from affectmotion.pretrained import model_path
 
-    for name, kind in (
-        ("bandai-walk", RotationRepresentation),
-        ("moda-positions", PointRepresentation),
+    generic = "affectmotion.representation.pipeline:Representation"
+    own = {
+        RotationRepresentation: "affectmotion.representation.rotations:RotationRepresentation",
+        PointRepresentation: "affectmotion.representation.points:PointRepresentation",
+    }
+    for name, kind, written in (
+        ("bandai-walk", RotationRepresentation, generic),
+        ("moda-positions", PointRepresentation, own[PointRepresentation]),
     ):
         with np.load(model_path(name)) as z:
             meta = json.loads(z["__meta__"].tobytes().decode("utf-8"))
-        assert (
-            meta["representation"]["class"] == "affectmotion.representation.pipeline:Representation"
-        )
+        assert meta["representation"]["class"] == written
         assert type(load_checkpoint(model_path(name)).representation) is kind
 
 
