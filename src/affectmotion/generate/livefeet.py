@@ -12,7 +12,9 @@ generate.feet.MAX_DRIFT` from it, blends out over as long. The legs are solved a
 (two-bone IK, knee within the recorded range, feet over the floor, swing clearance), on the
 frame's world points; BVH models get new hip, knee and ankle rotations (matrices, quaternions,
 Euler channels nearest the frame's own, so they stay continuous) and the forward kinematics of
-them. Offline cleaning differs where only hindsight can help: it drops contacts shorter than the
+them. Outside the holds the ankle and toe targets are low-passed causally like the rows
+(:class:`~affectmotion.generate.smoothing.CausalFilter`'s filter), so the blends do not snap the
+legs. Offline cleaning differs where only hindsight can help: it drops contacts shorter than the
 minimum, pins a contact at its mean position and releases a pin before the leg runs out of reach.
 
 Agents are matched to their state by identity (``keys``: one object per agent, e.g. the crowd's
@@ -41,6 +43,7 @@ from affectmotion.generate.feet import (
     solve_targets,
     swing_floor,
 )
+from affectmotion.generate.smoothing import Smoothing
 from affectmotion.mocap.contacts import ContactThresholds, ContactTracker, foot_indices
 from affectmotion.mocap.kinematics import with_end_sites
 from affectmotion.mocap.legik import leg_chains, leg_points, max_reach
@@ -67,6 +70,9 @@ class LiveFeet:
         self.feet = foot_indices(self.roles)
         self.step_size = 1.0 / (blend_frames(fps) + 1.0)
         self.tracker = ContactTracker(reference.leg, reference.planted, fps, thresholds)
+        # the causal low-pass of the rows, for the foot targets outside the holds
+        b, a = Smoothing("causal").coefficients(fps)
+        self.lp_b, self.lp_a = b, a
         self.keys: list[object] = []
         self._empty(0)
 
@@ -89,6 +95,19 @@ class LiveFeet:
         self.held = np.zeros((n, 4), bool)
         self.lost = np.zeros((n, 4), bool)
         self.tracker.prev, self.tracker.state = np.zeros((n, 4, 3)), np.zeros((n, 4), bool)
+        self.lp = np.zeros((n, 4, 2, 3))  # filter state of each foot point's target
+
+    def _low_pass(self, k: int, x: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+        """Foot point ``k``'s targets ``x`` (B, 3) low-passed causally (transposed direct form
+        II, the rows' causal filter); a fresh agent's filter starts at rest on its target."""
+        b, a, z = self.lp_b, self.lp_a, self.lp[:, k]
+        if fresh.any():
+            z[fresh, 1] = (b[2] - a[2]) * x[fresh]
+            z[fresh, 0] = (b[1] - a[1]) * x[fresh] + z[fresh, 1]
+        y = b[0] * x + z[:, 0]
+        z[:, 0] = b[1] * x - a[1] * y + z[:, 1]
+        z[:, 1] = b[2] * x - a[2] * y
+        return y
 
     def _align(self, keys: Sequence[object], feet: np.ndarray, fresh: np.ndarray) -> np.ndarray:
         """Reorder the state to ``keys`` (new agents start clean); returns ``fresh`` with the
@@ -96,10 +115,13 @@ class LiveFeet:
         where = {id(k): i for i, k in enumerate(self.keys)}
         old = [where.get(id(k), -1) for k in keys]
         fresh = np.asarray(fresh, bool) | (np.array(old, dtype=np.int64) < 0)
-        arrays = [self.phase, self.pin, self.held, self.lost, self.tracker.prev, self.tracker.state]
+        arrays = [
+            self.phase, self.pin, self.held, self.lost, self.tracker.prev, self.tracker.state,
+            self.lp,
+        ]  # fmt: skip
         idx = np.array([max(i, 0) for i in old], dtype=np.int64)
         taken = [a[idx] if len(a) else np.zeros((len(keys), *a.shape[1:]), a.dtype) for a in arrays]
-        self.phase, self.pin, self.held, self.lost, prev, state = taken
+        self.phase, self.pin, self.held, self.lost, prev, state, self.lp = taken
         prev[fresh], state[fresh] = feet[fresh], False
         self.phase[fresh], self.held[fresh], self.lost[fresh] = 0.0, False, False
         self.tracker.prev, self.tracker.state = prev, state
@@ -158,6 +180,15 @@ class LiveFeet:
                 floor,
                 self.ref.knee_range[1] - HOLD_MARGIN,
             )
+            # outside the holds the targets are low-passed like the rows (the pins' blends
+            # would otherwise snap the leg); held, they are the pins exactly
+            hold = np.maximum(wa, wt)[:, None]
+            la, lt = self._low_pass(ka, a, fresh), self._low_pass(kt, t, fresh)
+            a, t2 = la + hold * (a - la), lt + hold * (t - lt)
+            a[:, 1] = np.maximum(a[:, 1], floor[0])
+            d = t2 - a  # the toe a foot's length from the ankle, as foot_targets keeps it
+            t = a + d * (foot / np.maximum(np.linalg.norm(d, axis=-1), 1e-12))[:, None]
+            t[:, 1] = np.maximum(t[:, 1], floor[1])
             legs.append(solve_targets(points, chain, a, t, self.ref, across, side))
         return self._posed(frame, points, legs)
 
