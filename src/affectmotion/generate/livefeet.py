@@ -43,7 +43,7 @@ from affectmotion.generate.feet import (
     solve_targets,
     swing_floor,
 )
-from affectmotion.generate.smoothing import Smoothing
+from affectmotion.generate.smoothing import CausalFilter, Smoothing
 from affectmotion.mocap.contacts import ContactThresholds, ContactTracker, foot_indices
 from affectmotion.mocap.kinematics import with_end_sites
 from affectmotion.mocap.legik import leg_chains, leg_points, max_reach
@@ -70,9 +70,6 @@ class LiveFeet:
         self.feet = foot_indices(self.roles)
         self.step_size = 1.0 / (blend_frames(fps) + 1.0)
         self.tracker = ContactTracker(reference.leg, reference.planted, fps, thresholds)
-        # the causal low-pass of the rows, for the foot targets outside the holds
-        b, a = Smoothing("causal").coefficients(fps)
-        self.lp_b, self.lp_a = b, a
         self.keys: list[object] = []
         self._empty(0)
 
@@ -95,19 +92,15 @@ class LiveFeet:
         self.held = np.zeros((n, 4), bool)
         self.lost = np.zeros((n, 4), bool)
         self.tracker.prev, self.tracker.state = np.zeros((n, 4, 3)), np.zeros((n, 4), bool)
-        self.lp = np.zeros((n, 4, 2, 3))  # filter state of each foot point's target
+        # the rows' causal low-pass, one per foot point, for its targets outside the holds
+        self.lp = [CausalFilter(Smoothing("causal"), self.fps, n, 3, np.float64) for _ in range(4)]
 
     def _low_pass(self, k: int, x: np.ndarray, fresh: np.ndarray) -> np.ndarray:
-        """Foot point ``k``'s targets ``x`` (B, 3) low-passed causally (transposed direct form
-        II, the rows' causal filter); a fresh agent's filter starts at rest on its target."""
-        b, a, z = self.lp_b, self.lp_a, self.lp[:, k]
+        """Foot point ``k``'s targets ``x`` (B, 3) low-passed causally; a fresh agent's filter
+        starts at rest on its target."""
         if fresh.any():
-            z[fresh, 1] = (b[2] - a[2]) * x[fresh]
-            z[fresh, 0] = (b[1] - a[1]) * x[fresh] + z[fresh, 1]
-        y = b[0] * x + z[:, 0]
-        z[:, 0] = b[1] * x - a[1] * y + z[:, 1]
-        z[:, 1] = b[2] * x - a[2] * y
-        return y
+            self.lp[k].start(np.flatnonzero(fresh), x[fresh])
+        return self.lp[k].step(x)
 
     def _align(self, keys: Sequence[object], feet: np.ndarray, fresh: np.ndarray) -> np.ndarray:
         """Reorder the state to ``keys`` (new agents start clean); returns ``fresh`` with the
@@ -117,11 +110,13 @@ class LiveFeet:
         fresh = np.asarray(fresh, bool) | (np.array(old, dtype=np.int64) < 0)
         arrays = [
             self.phase, self.pin, self.held, self.lost, self.tracker.prev, self.tracker.state,
-            self.lp,
+            *(f.state for f in self.lp),
         ]  # fmt: skip
         idx = np.array([max(i, 0) for i in old], dtype=np.int64)
         taken = [a[idx] if len(a) else np.zeros((len(keys), *a.shape[1:]), a.dtype) for a in arrays]
-        self.phase, self.pin, self.held, self.lost, prev, state, self.lp = taken
+        self.phase, self.pin, self.held, self.lost, prev, state, *lp = taken
+        for f, z in zip(self.lp, lp, strict=True):
+            f.state = z
         prev[fresh], state[fresh] = feet[fresh], False
         self.phase[fresh], self.held[fresh], self.lost[fresh] = 0.0, False, False
         self.tracker.prev, self.tracker.state = prev, state

@@ -85,27 +85,36 @@ def smoothing_of(value: Smoothing | str | None) -> Smoothing:
 
 class CausalFilter:
     """The second-order low-pass for B streams stepped frame by frame (transposed direct form
-    II, float32): ``step(x)`` takes the new rows ``(B, D)`` and returns their filtered values.
-    A stream starts (``start``) at rest on a row, as if that row had always been its input."""
+    II, in ``dtype``, float32 by default): ``step(x)`` takes the new rows ``(B, D)`` and returns
+    their filtered values. A stream starts (``start``) at rest on a row, as if that row had
+    always been its input."""
 
-    def __init__(self, smoothing: Smoothing, fps: float, n_streams: int, n_dims: int) -> None:
+    def __init__(
+        self,
+        smoothing: Smoothing,
+        fps: float,
+        n_streams: int,
+        n_dims: int,
+        dtype: type[np.floating] = _F32,
+    ) -> None:
         b, a = smoothing.coefficients(fps)
-        self.b = b.astype(_F32)
-        self.a = a.astype(_F32)
-        self.state = np.zeros((int(n_streams), 2, int(n_dims)), _F32)
+        self.dtype = dtype
+        self.b = b.astype(dtype)
+        self.a = a.astype(dtype)
+        self.state = np.zeros((int(n_streams), 2, int(n_dims)), dtype)
 
     def start(self, index: np.ndarray | list[int], rows: np.ndarray) -> None:
         """Put streams ``index`` at rest on ``rows`` (k, D): the steady state of a constant
         input (output = input)."""
         b, a = self.b, self.a
-        x = np.asarray(rows, _F32)
+        x = np.asarray(rows, self.dtype)
         z1 = (b[2] - a[2]) * x
         self.state[index, 1] = z1
         self.state[index, 0] = (b[1] - a[1]) * x + z1
 
     def append(self, n: int = 1) -> None:
         """Room for ``n`` more streams (started with :meth:`start`)."""
-        self.state = np.concatenate([self.state, np.zeros((n, *self.state.shape[1:]), _F32)])
+        self.state = np.concatenate([self.state, np.zeros((n, *self.state.shape[1:]), self.dtype)])
 
     def keep(self, mask: np.ndarray) -> None:
         """Keep only the streams where ``mask`` is true."""
@@ -114,7 +123,7 @@ class CausalFilter:
     def step(self, x: np.ndarray) -> np.ndarray:
         """Filtered rows ``(B, D)`` for new input rows ``x`` ``(B, D)``."""
         b, a, z = self.b, self.a, self.state
-        x = np.asarray(x, _F32)
+        x = np.asarray(x, self.dtype)
         y = b[0] * x + z[:, 0]
         z[:, 0] = b[1] * x - a[1] * y + z[:, 1]
         z[:, 1] = b[2] * x - a[2] * y
