@@ -1,4 +1,4 @@
-"""What the tests of the live server share: ``affectmotion serve`` started as a subprocess."""
+"""What the server tests share: ``affectmotion serve`` and ``view`` started as subprocesses."""
 
 from __future__ import annotations
 
@@ -9,16 +9,17 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
 
 @contextlib.contextmanager
-def serving(model: str, fps: int = 30, seed: int = 7) -> Iterator[str]:
-    """``affectmotion serve --model MODEL`` on a free port; yields its page URL
-    (``http://127.0.0.1:PORT/``), and stops the server after the block."""
-    cmd = [sys.executable, "-m", "affectmotion.cli", "serve", "--model", model]
-    cmd += ["--port", "0", "--seed", str(seed), "--fps", str(fps)]
+def running(args: list[str], what: str) -> Iterator[str]:
+    """``affectmotion ARGS`` as a subprocess that prints its page URL when it listens; yields
+    the URL (``http://127.0.0.1:PORT/``), and stops the process after the block. ``what``
+    names it when it does not start."""
+    cmd = [sys.executable, "-m", "affectmotion.cli", *args]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
@@ -34,7 +35,7 @@ def serving(model: str, fps: int = 30, seed: int = 7) -> Iterator[str]:
         url = m.group(1) if m else None
     try:
         if url is None:
-            pytest.fail("affectmotion serve did not start:\n" + "".join(lines))
+            pytest.fail(f"{what} did not start:\n" + "".join(lines))
         yield url
     finally:
         proc.terminate()
@@ -43,3 +44,14 @@ def serving(model: str, fps: int = 30, seed: int = 7) -> Iterator[str]:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def serving(model: str, fps: int = 30, seed: int = 7) -> contextlib.AbstractContextManager[str]:
+    """``affectmotion serve --model MODEL`` on a free port (see :func:`running`)."""
+    args = ["serve", "--model", model, "--port", "0", "--seed", str(seed), "--fps", str(fps)]
+    return running(args, "affectmotion serve")
+
+
+def viewing(*files: Path) -> contextlib.AbstractContextManager[str]:
+    """``affectmotion view FILES --port 0 --no-browser`` (see :func:`running`)."""
+    return running(["view", *map(str, files), "--port", "0", "--no-browser"], "affectmotion view")

@@ -108,3 +108,18 @@ def moda_position_frames() -> dict[str, int]:
         "NVLA": 1101,
         "NVNA": 801,
     }
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Headless Chromium (Playwright) for a module's browser tests."""
+    from playwright.sync_api import sync_playwright
+
+    from _browser import launch_chromium
+
+    with sync_playwright() as pw:
+        b = launch_chromium(pw)
+        try:
+            yield b
+        finally:
+            b.close()

@@ -9,25 +9,18 @@ release, vendored unmodified and shipped as package data.
 
 from __future__ import annotations
 
-import contextlib
 import fnmatch
 import hashlib
 import io
-import os
-import re
-import subprocess
-import sys
 import time
 import tomllib
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
-from _browser import launch_chromium
-from _serve import serving
+from _serve import serving, viewing
 from affectmotion.apps.viewer.assets import STATIC_DIR, VENDOR_DIR, motion_entry
 from affectmotion.cli.main import main
 from affectmotion.errors import AffectMotionError
@@ -122,45 +115,6 @@ def test_a_ground_carrier_is_hidden_a_walking_hips_root_is_not(data_root, tmp_pa
     # a position CSV with its .skel: its root is a body part and stays drawn
     moda = motion_entry(data_root / "moda/positions/AV_StraightWalk_Mered_HVHA.csv")
     assert moda["hidden"] == [] and moda["frames"] > 100
-
-
-@contextlib.contextmanager
-def viewing(*files: Path) -> Iterator[str]:
-    """``affectmotion view FILES --port 0 --no-browser``; yields the page's URL."""
-    cmd = [sys.executable, "-m", "affectmotion.cli", "view", *map(str, files)]
-    cmd += ["--port", "0", "--no-browser"]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
-    )
-    url, lines = None, []
-    deadline = time.monotonic() + 60
-    while url is None and time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        lines.append(line)
-        m = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
-        url = m.group(1) if m else None
-    try:
-        if url is None:
-            pytest.fail("affectmotion view did not start:\n" + "".join(lines))
-        yield url
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        b = launch_chromium(pw)
-        try:
-            yield b
-        finally:
-            b.close()
 
 
 def open_page(browser, url: str) -> tuple:

@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from _browser import launch_chromium
 from _serve import serving
 from test_web_model import web_model_path
 
@@ -29,18 +28,6 @@ FPS = 30
 def server_url(tmp_path_factory, data_root) -> Iterator[str]:
     with serving(str(web_model_path(tmp_path_factory, data_root)), fps=FPS) as url:
         yield url
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        b = launch_chromium(pw)
-        try:
-            yield b
-        finally:
-            b.close()
 
 
 def wait_for(page, js: str, arg=None, timeout: float = 20.0) -> None:
