@@ -18,11 +18,6 @@ from affectmotion.evaluate.report import json_safe, write_report
 from affectmotion.evaluate.scoring import build_reference, score_clips, score_recorded
 from affectmotion.evaluate.table import featurise
 
-BROWSER_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run",
-]  # fmt: skip
-
 
 @pytest.fixture(scope="module")
 def corpus(data_root):
@@ -89,7 +84,7 @@ def test_diverged_and_short_clips_are_reported_not_fatal(ref, corpus):
         score_clips(ref, featurise([bad, short]), np.random.default_rng(0), "none")
 
 
-def test_recorded_ideal_and_report_files(ref, tmp_path):
+def test_recorded_ideal_and_report_files(ref, tmp_path, browser):
     rng = np.random.default_rng(2)
     rec = score_recorded(ref, rng)
     assert rec["affect"]["arousal"]["balanced_accuracy"] > 0.7
@@ -111,16 +106,12 @@ def test_recorded_ideal_and_report_files(ref, tmp_path):
     first = text.split("data:image/png;base64,")[1].split("'")[0]
     assert base64.b64decode(first)[:8] == b"\x89PNG\r\n\x1a\n"
 
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=BROWSER_ARGS)
-        page = browser.new_page()
-        page.goto(hpath.as_uri())
-        assert page.evaluate("document.images.length") == imgs
-        assert page.evaluate("[...document.images].every(i => i.complete && i.naturalWidth > 0)")
-        assert "Affect recogniser" in page.inner_text("body")
-        browser.close()
+    page = browser.new_page()  # the conftest's headless Chromium
+    page.goto(hpath.as_uri())
+    assert page.evaluate("document.images.length") == imgs
+    assert page.evaluate("[...document.images].every(i => i.complete && i.naturalWidth > 0)")
+    assert "Affect recogniser" in page.inner_text("body")
+    page.close()
 
 
 def test_json_safe():
