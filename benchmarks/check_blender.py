@@ -32,6 +32,21 @@ from pathlib import Path
 TOLERANCE = 1e-3
 
 
+def run_worker(bpy_python: str, script: str, args: list[str]) -> bool:
+    """Run ``script --worker ARGS`` in the bpy interpreter; False (with the reason printed)
+    where it cannot run or fails."""
+    cmd = [bpy_python, script, "--worker", *args]
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
+    except OSError as exc:
+        print(f"cannot run {bpy_python} ({exc.strerror}): install bpy 5.0.1 there")
+        return False
+    if res.returncode != 0:
+        print(f"bpy failed:\n{res.stderr[-2000:]}")
+        return False
+    return True
+
+
 def blender_heads(paths: list[str]) -> dict:
     """Worker side (inside the bpy interpreter): per file, joint names and heads[frame][joint]."""
     import bpy  # only the worker's interpreter has it
@@ -125,14 +140,7 @@ def main() -> int:
         out.mkdir(parents=True, exist_ok=True)
         files = [Path(f) for f in args.files] or _default_files(out)
         result = out / "blender_heads.json"
-        cmd = [args.bpy_python, __file__, "--worker", str(result), *map(str, files)]
-        try:
-            res = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
-        except OSError as exc:
-            print(f"cannot run {args.bpy_python} ({exc.strerror}): install bpy 5.0.1 there")
-            return 2
-        if res.returncode != 0:
-            print(f"bpy failed:\n{res.stderr[-2000:]}")
+        if not run_worker(args.bpy_python, __file__, [str(result), *map(str, files)]):
             return 2
         got = json.loads(result.read_text())
         worst = 0.0

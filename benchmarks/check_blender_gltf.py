@@ -24,10 +24,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from check_blender import run_worker  # stdlib only at import: the bpy worker can load it
 
 TOLERANCE = 1e-3
 
@@ -138,14 +139,7 @@ def main() -> int:
             {"path": str(f), "fps": round(m.fps), "fps_exact": m.fps} for f, m, _layout in files
         ]
         exchange.write_text(json.dumps(jobs))
-        cmd = [args.bpy_python, __file__, "--worker", str(exchange)]
-        try:
-            res = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
-        except OSError as exc:
-            print(f"cannot run {args.bpy_python} ({exc.strerror}): install bpy 5.0.1 there")
-            return 2
-        if res.returncode != 0:
-            print(f"bpy failed:\n{res.stderr[-2000:]}")
+        if not run_worker(args.bpy_python, __file__, [str(exchange)]):
             return 2
         got = json.loads(exchange.read_text())
         worst = 0.0
