@@ -245,18 +245,11 @@ class FCRBM(GibbsModel[Conditioning]):
         C -= Zk.T @ hk
         T = (C @ Wh).reshape(L, D, -1)  # C_l Wh
         dvAv, dhBh = dv @ P["Av"], dh @ P["Bh"]
-        nF = yF.shape[1]
-        ApBp = p.T @ xp.concat([dvAv * yF, dhBh * yF], 1)  # (N*D, 2F): [Ap | Bp]
         stats = {
             "Wv": xp.sum(T * G[:, None, :], 0),
             "Wh": C.T @ WvG,
             "Wy": xp.sum(T * Wv[None], 1) + c.y.T @ (dvAv * c.pA + dhBh * c.pB),
-            "Av": dv.T @ (c.pA * yF),
-            "Ap": ApBp[:, :nF],
-            "Bh": dh.T @ (c.pB * yF),
-            "Bp": ApBp[:, nF:],
-            "a": xp.sum(dv, 0),
-            "b": xp.sum(dh, 0),
+            **_directed_statistics(xp, c, p, yF, dv, dh, dvAv, dhBh),
         }
         return CDResult(stats=stats, v_neg=vk, h_neg=hk, recon_error=recon)
 
@@ -278,13 +271,12 @@ class FCRBM(GibbsModel[Conditioning]):
             vFk = vk @ Wv
             h = xp.sigmoid(c.b_hat + (vFk * yF) @ WhT)
             if step == 0:  # reconstruction error after one step, as in Taylor's code
-                d1 = v - vk
-                recon = xp.item(xp.sum(d1 * d1)) / float(d1.shape[0] * d1.shape[1])
+                recon = _mean_square(xp, v - vk)
         hk = h
 
         # Products that share a factor are stacked into one matrix product (along the batch
         # or the factor axis): BLAS runs one product of twice the size faster than two.
-        B, nF = v.shape[0], yF.shape[1]
+        B = v.shape[0]
         hh = xp.concat([h0, hk], 0)  # (2B, H)
         hF = hh @ Wh  # [h0 Wh; hk Wh]
         hF0, hFk = hF[:B], hF[B:]
@@ -294,17 +286,11 @@ class FCRBM(GibbsModel[Conditioning]):
         dvAv = dv @ P["Av"]
         dhBh = dh @ P["Bh"]
         gyF = vF0 * hF0 - vFk * hFk + dvAv * c.pA + dhBh * c.pB
-        ApBp = p.T @ xp.concat([dvAv * yF, dhBh * yF], 1)  # (N*D, 2F): [Ap | Bp]
         stats = {
             "Wv": xp.concat([v, vk], 0).T @ (hF * yF_pm),
             "Wh": hh.T @ (xp.concat([vF0, vFk], 0) * yF_pm),
             "Wy": c.y.T @ gyF,
-            "Av": dv.T @ (c.pA * yF),
-            "Ap": ApBp[:, :nF],
-            "Bh": dh.T @ (c.pB * yF),
-            "Bp": ApBp[:, nF:],
-            "a": xp.sum(dv, 0),
-            "b": xp.sum(dh, 0),
+            **_directed_statistics(xp, c, p, yF, dv, dh, dvAv, dhBh),
         }
         if self.config.learn_R:
             stats["R"] = z.T @ (gyF @ P["Wy"].T)
@@ -333,3 +319,28 @@ def _linear_cd_is_cheaper(cfg: FCRBMConfig, B: int, k: int) -> bool:
 def _mean_square(xp: Backend, d: Array) -> float:
     """Mean of ``d * d`` over a (B, D) array, as a Python float."""
     return xp.item(xp.sum(d * d)) / float(d.shape[0] * d.shape[1])
+
+
+def _directed_statistics(
+    xp: Backend,
+    c: Conditioning,
+    p: Array,
+    yF: Array,
+    dv: Array,
+    dh: Array,
+    dvAv: Array,
+    dhBh: Array,
+) -> dict[str, Array]:
+    """The CD statistics of the gated autoregressive weights and the biases (both CD routes
+    share them): ``dv``, ``dh`` the positive minus negative visibles and hiddens, ``dvAv``,
+    ``dhBh`` their products with ``Av`` and ``Bh``."""
+    nF = yF.shape[1]
+    ApBp = p.T @ xp.concat([dvAv * yF, dhBh * yF], 1)  # (N*D, 2F): [Ap | Bp]
+    return {
+        "Av": dv.T @ (c.pA * yF),
+        "Ap": ApBp[:, :nF],
+        "Bh": dh.T @ (c.pB * yF),
+        "Bp": ApBp[:, nF:],
+        "a": xp.sum(dv, 0),
+        "b": xp.sum(dh, 0),
+    }
