@@ -10,16 +10,13 @@ need no network. Clips are kept to 60 frames.
 
 from __future__ import annotations
 
-import json
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pygltflib
 import pytest
+from _node import run_node
 
-from _generate_helpers import REPO
 from affectmotion.cli.main import main
 from affectmotion.errors import ConfigError, OutputError
 from affectmotion.generate import export_generation, generate, generation_motions, transition
@@ -31,29 +28,13 @@ from affectmotion.model.checkpoint import load_checkpoint
 from affectmotion.pretrained import resolve_model
 
 VERSIONS = {"three": "0.187.0", "gltf-validator": "2.0.0-dev.3.10"}
-JS = REPO / "tests" / "js"
 TOLERANCE = 1e-3  # file units (cm for Bandai), at every joint of every frame
 FRAMES = 60
 
 
 def play(paths: list[Path]) -> list[dict]:
     """The validator's report and three.js's view of each file (see the module docstring)."""
-    if shutil.which("node") is None:
-        pytest.fail("node is needed to play glTF files in three.js (.ci/run installs it)")
-    for package, version in VERSIONS.items():
-        pkg = JS / "node_modules" / package / "package.json"
-        if not pkg.is_file() or json.loads(pkg.read_text())["version"] != version:
-            pytest.fail(
-                f"{package} {version} is not installed in {JS}: run "
-                "`npm install --prefix tests/js` (as .ci/run does)",
-                pytrace=False,
-            )
-    res = subprocess.run(
-        ["node", str(JS / "play_gltf.mjs"), *map(str, paths)],
-        cwd=JS, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert res.returncode == 0, res.stderr
-    return json.loads(res.stdout)
+    return run_node("play_gltf.mjs", paths, VERSIONS, "play glTF files in three.js")
 
 
 def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -8,15 +8,13 @@ fail, they do not skip, and they need no network.
 
 from __future__ import annotations
 
-import json
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _node import JS, run_node
 
-from _generate_helpers import REPO
 from affectmotion.cli.main import main
 from affectmotion.generate import export_generation, generate, generation_motions, transition
 from affectmotion.mocap.bvh import read_bvh, write_bvh
@@ -25,27 +23,12 @@ from affectmotion.model.checkpoint import load_checkpoint
 from affectmotion.pretrained import resolve_model
 
 THREE_VERSION = "0.187.0"
-JS = REPO / "tests" / "js"
 TOLERANCE = 1e-3  # file units (cm for Bandai), at every joint of every frame
 
 
 def play(paths: list[Path]) -> list[dict]:
     """three.js's view of each file: names, frames, frame time, positions (frame, bone, xyz)."""
-    if shutil.which("node") is None:
-        pytest.fail("node is needed to play BVH files in three.js (.ci/run installs it)")
-    pkg = JS / "node_modules" / "three" / "package.json"
-    if not pkg.is_file() or json.loads(pkg.read_text())["version"] != THREE_VERSION:
-        pytest.fail(
-            f"three {THREE_VERSION} is not installed in {JS}: run "
-            "`npm install --prefix tests/js` (as .ci/run does)",
-            pytrace=False,
-        )
-    res = subprocess.run(
-        ["node", str(JS / "play_bvh.mjs"), *map(str, paths)],
-        cwd=JS, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert res.returncode == 0, res.stderr
-    return json.loads(res.stdout)
+    return run_node("play_bvh.mjs", paths, {"three": THREE_VERSION}, "play BVH files in three.js")
 
 
 def points(info: dict) -> np.ndarray:
