@@ -24,7 +24,7 @@ joint; "toe" the ball of the foot; "neck" the base of the neck; "head_top" the t
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -330,6 +330,20 @@ def _lca(parents: np.ndarray, a: int, b: int) -> int:
     raise RoleNotFoundError("the two sides of the body are not connected in the skeleton")
 
 
+def _named_below(
+    parents: np.ndarray,
+    joint: int,
+    named: Callable[[list[str]], bool],
+    parts: list[list[str]],
+    ends: list[bool],
+) -> int | None:
+    """The first point below ``joint`` whose name ``named`` accepts (end sites left out), else
+    the first point below it, else None."""
+    below = _descendants(parents, joint)
+    hits = [j for j in below if named(parts[j]) and not ends[j]]
+    return hits[0] if hits else (below[0] if below else None)
+
+
 def _descendants(parents: np.ndarray, j: int) -> list[int]:
     """Descendants of ``j`` in breadth-first order (nearest first)."""
     out, frontier = [], [j]
@@ -372,31 +386,20 @@ def _generic_roles(names: list[str], parents: np.ndarray) -> tuple[dict[str, int
         idx[f"shoulder_{side}"] = int(parents[elbow])
         idx[f"knee_{side}"] = knee
         idx[f"hip_{side}"] = int(parents[knee])
-        below_elbow = _descendants(parents, elbow)
-        hands = [j for j in below_elbow if _is_hand(parts[j]) and not ends[j]]
-        if hands:
-            idx[f"wrist_{side}"] = hands[0]
-        elif below_elbow:
-            idx[f"wrist_{side}"] = below_elbow[0]
-        else:
+        wrist = _named_below(parents, elbow, _is_hand, parts, ends)
+        if wrist is None:
             raise RoleNotFoundError(f"the {word} elbow {names[elbow]!r} has no hand below it")
-        below_knee = _descendants(parents, knee)
-        feet = [j for j in below_knee if _is_foot(parts[j]) and not ends[j]]
-        if feet:
-            idx[f"ankle_{side}"] = feet[0]
-        elif below_knee:
-            idx[f"ankle_{side}"] = below_knee[0]
-        else:
+        idx[f"wrist_{side}"] = wrist
+        ankle = _named_below(parents, knee, _is_foot, parts, ends)
+        if ankle is None:
             raise RoleNotFoundError(f"the {word} knee {names[knee]!r} has no foot below it")
-        below_ankle = _descendants(parents, idx[f"ankle_{side}"])
-        toes = [j for j in below_ankle if _is_toe(parts[j]) and not ends[j]]
-        if toes:
-            idx[f"toe_{side}"] = toes[0]
-        elif below_ankle:
-            idx[f"toe_{side}"] = below_ankle[0]
-        else:
-            idx[f"toe_{side}"] = idx[f"ankle_{side}"]
+        idx[f"ankle_{side}"] = ankle
+        toe = _named_below(parents, ankle, _is_toe, parts, ends)
+        if toe is None:
+            idx[f"toe_{side}"] = ankle
             subst[f"toe_{side}"] = f"ankle_{side}"
+        else:
+            idx[f"toe_{side}"] = toe
 
     idx["pelvis"] = _lca(parents, idx["hip_l"], idx["hip_r"])
     idx["chest"] = _lca(parents, idx["shoulder_l"], idx["shoulder_r"])
