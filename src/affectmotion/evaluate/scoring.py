@@ -224,15 +224,20 @@ def _clip_skating(body: Body) -> M.FootSkate:
 def _motion_quality(cand: Sequence[Body], rec: Sequence[Body]) -> dict[str, float]:
     """Jerk, jerk ratio, skating ratio and stalled share of clips ``cand`` against the
     recordings ``rec`` of the same zone (:mod:`~affectmotion.evaluate.smoothness`)."""
-    skate = float(np.mean([_clip_skating(b).ratio for b in cand]))
-    rec_skate = float(np.mean([_clip_skating(b).ratio for b in rec]))
+    jerk, rec_speed = S.mean_jerk(cand), S.mean_joint_speed(rec)
     return {
-        "jerk": S.mean_jerk(cand),
-        "jerk_ratio": S.ratio(S.mean_jerk(cand), S.mean_jerk(rec)),
-        "skating_ratio": S.ratio(skate, rec_skate),
-        "stalled_share": S.stalled_share(cand, S.mean_joint_speed(rec)),
-        "joint_speed_ratio": S.ratio(S.mean_joint_speed(cand), S.mean_joint_speed(rec)),
+        "jerk": jerk,
+        "jerk_ratio": S.ratio(jerk, S.mean_jerk(rec)),
+        "skating_ratio": _skating_ratio(cand, rec),
+        "stalled_share": S.stalled_share(cand, rec_speed),
+        "joint_speed_ratio": S.ratio(S.mean_joint_speed(cand), rec_speed),
     }
+
+
+def _skating_ratio(cand: Sequence[Body], rec: Sequence[Body]) -> float:
+    """The clips' mean foot-skating ratio over the recordings'."""
+    mean = [float(np.mean([_clip_skating(b).ratio for b in bodies])) for bodies in (cand, rec)]
+    return S.ratio(*mean)
 
 
 def _overall_motion_quality(per_zone: Mapping[str, Mapping]) -> dict[str, float]:
@@ -386,9 +391,9 @@ def score_clips(
     if labelled.any():
         mq = _overall_motion_quality(per_zone)
         if use:  # skating pooled over the zones: one zone's recordings rarely skate at all
-            mq["skating_ratio"] = _motion_quality(
+            mq["skating_ratio"] = _skating_ratio(
                 [cand.bodies[c] for c in use], [rec.bodies[c] for c in rz_all]
-            )["skating_ratio"]
+            )
         result["motion_quality"] = mq
     else:  # unlabelled clips: against all the recordings
         result["motion_quality"] = _motion_quality(cand.bodies, rec.bodies)
@@ -443,9 +448,8 @@ def score_recorded(ref: Reference, rng: np.random.Generator) -> dict[str, object
     result["per_zone"] = per_zone
     result["motion_quality"] = _overall_motion_quality(per_zone)
     if halves_a and halves_b:
-        pooled = _motion_quality(
+        result["motion_quality"]["skating_ratio"] = _skating_ratio(
             [rec.bodies[c] for c in halves_a], [rec.bodies[c] for c in halves_b]
         )
-        result["motion_quality"]["skating_ratio"] = pooled["skating_ratio"]
         result["overall"] = _quality(ref, rw.clips(halves_a), rw.clips(halves_b), rng)
     return result
