@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pygltflib
 import pytest
-from _node import run_node
 
+from _node import run_node
 from affectmotion.cli.main import main
 from affectmotion.errors import ConfigError, OutputError
 from affectmotion.generate import export_generation, generate, generation_motions, transition

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _node import JS, run_node
 
+from _node import JS, run_node
 from affectmotion.cli.main import main
 from affectmotion.generate import export_generation, generate, generation_motions, transition
 from affectmotion.mocap.bvh import read_bvh, write_bvh
