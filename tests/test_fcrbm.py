@@ -373,3 +373,36 @@ def test_one_stream_kernel_compiled_or_not_computes_the_plain_conditionals(compi
         assert np.abs(want).max() > 0.1
         np.testing.assert_allclose(kernel.step(past, z, noise, u), want, rtol=1e-4, atol=1e-4)
     assert kernel.compiled is compiled and len(kernel._past_cache) == 1
+
+
+@pytest.mark.parametrize("on", ["none", "all", "some"])
+def test_compiled_gibbs_loop_equals_the_numpy_loop(on: str) -> None:
+    """The compiled loop's blocked products (eight rows at a time, remainders) and its sum over
+    the units that are on give NumPy's ``x = v M``, ``h = x > thr``, ``v = a_hat + h M^T`` and
+    the mean-field step, whether no unit, every unit or some are on."""
+    from affectmotion.model import compiled as C
+
+    if not C.available():
+        pytest.skip("numba is not installed")
+    rng = np.random.default_rng(3)
+    B, D, H, K = 2, 19, 37, 5  # D and H not multiples of the block sizes
+    M = rng.standard_normal((D, H), dtype=np.float32) * np.float32(0.3)
+    v0 = rng.standard_normal((B, D), dtype=np.float32)
+    a_hat = rng.standard_normal((B, D), dtype=np.float32)
+    b_hat = rng.standard_normal((B, H), dtype=np.float32)
+    thr = {
+        "none": np.full((K, B, H), np.inf, np.float32),
+        "all": np.full((K, B, H), -np.inf, np.float32),
+        "some": rng.logistic(size=(K, B, H)).astype(np.float32),
+    }[on]
+    want = v0.copy()
+    for i in range(K):
+        want = a_hat + (want @ M > thr[i]).astype(np.float32) @ M.T
+    want = a_hat + (1 / (1 + np.exp(-(want @ M + b_hat)))) @ M.T
+    got = v0.copy()
+    C.shared_gibbs(got, M, C.padded_transpose(M), thr, a_hat, b_hat)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+    if on == "none":  # the sampled steps leave a_hat
+        np.testing.assert_allclose(
+            got, a_hat + (1 / (1 + np.exp(-(a_hat @ M + b_hat)))) @ M.T, rtol=1e-4, atol=1e-4
+        )

@@ -27,7 +27,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from affectmotion.model.compiled import available as compiled_available
-from affectmotion.model.compiled import shared_gibbs
+from affectmotion.model.compiled import padded_transpose, shared_gibbs
 
 _F32 = np.float32
 #: Up to this many streams in one context run numba's compiled loop (beyond, BLAS's
@@ -62,6 +62,7 @@ class FCRBMKernel:
         self.M_out = np.ascontiguousarray(self.Ms.transpose(2, 0, 1).reshape(H, L * D))
         self.linear_ok = L * D * H <= (D + H) * F
         self._M_cache: dict[bytes, np.ndarray] = {}
+        self._MT_cache: dict[bytes, np.ndarray] = {}  # their padded transposes (compiled loop)
         # the past's products of one context (see _shared_past)
         self._past_l: np.ndarray | None = None
         self._past_cache: dict[bytes, np.ndarray] = {}
@@ -81,6 +82,16 @@ class FCRBMKernel:
             M = (z @ self.Ms.reshape(self.L, -1)).reshape(self.D, self.H)
             self._M_cache[key] = M
         return M
+
+    def _shared_MT(self, z: np.ndarray) -> np.ndarray:
+        """``M(z)``'s padded transpose (H, Dp) for the compiled loop (cached)."""
+        key = z.tobytes()
+        MT = self._MT_cache.get(key)
+        if MT is None:
+            if len(self._MT_cache) >= 64:
+                self._MT_cache.clear()
+            MT = self._MT_cache[key] = padded_transpose(self._shared_M(z))
+        return MT
 
     def _shared_past(self, z: np.ndarray) -> np.ndarray | None:
         """``P(z)`` (N*D, D+H) with ``p P(z) = [a_hat - a | b_hat - b]`` for one context, built
@@ -146,7 +157,8 @@ class FCRBMKernel:
         if shared and B <= FEW_STREAMS and self.compiled is None:
             self.compiled = compiled_available()
         if shared and B <= FEW_STREAMS and self.compiled:  # the whole loop in one call
-            shared_gibbs(v, self._shared_M(np.ascontiguousarray(z[0])), thr, a_hat, b_hat)
+            z0 = np.ascontiguousarray(z[0])
+            shared_gibbs(v, self._shared_M(z0), self._shared_MT(z0), thr, a_hat, b_hat)
             return v
         x = np.empty((B, H), _F32)
         h = np.empty((B, H), _F32)
