@@ -5,11 +5,14 @@
         [--mlp CKPT]
     affectmotion evaluate --files A/*.bvh [B/*.csv ...] [--labels labels.csv] [--corpus NAME]
         [--data DIR] --out DIR [--seed S]
+    affectmotion evaluate --model M --movements [TYPE ...] [--corpus NAME] [--data DIR] --out DIR
+        [--seed S] [--clips-per-zone N] [--seconds T] [--transitions N]
 
 Both write ``report.json`` and a self-contained ``report.html`` in ``--out``, plus the affect
 recogniser (``recogniser.npz``, reusable with ``--recogniser``): see
 :mod:`affectmotion.evaluate.protocols`, which does the work (the generation options left out
-take its defaults).
+take its defaults); ``--movements``, a model with a movement context per movement type and
+zone: :mod:`affectmotion.evaluate.movement_protocol`.
 """
 
 from __future__ import annotations
@@ -61,6 +64,55 @@ def _generation(args: argparse.Namespace) -> GenerationSettings:
     return GenerationSettings(**given)
 
 
+#: the options of the walking evaluation that a movement evaluation does not take
+_NOT_MOVEMENT = (
+    "files", "labels", "name", "csv_fps", "skeleton", "holdout_zone", "holdout_epochs",
+    "baselines", "crbm", "crbm_epochs", "mlp", "mlp_steps", "paper_frames",
+)  # fmt: skip
+
+
+def _movement(args: argparse.Namespace) -> int:
+    """``--movements``: the movement evaluation (evaluate/movement_protocol.py)."""
+    from affectmotion.evaluate.movement_protocol import evaluate_movement
+    from affectmotion.evaluate.movement_scoring import MovementSettings
+    from affectmotion.evaluate.protocols import EvaluationSettings
+    from affectmotion.pretrained import resolve_model
+
+    for key in _NOT_MOVEMENT:
+        if getattr(args, key, None) is not None:
+            flag = "no-paper-frames" if key == "paper_frames" else key.replace("_", "-")
+            raise ConfigError(f"--{flag} does not go with --movements")
+    model = resolve_model(args.model)
+    given = {
+        "clips_per_cell": args.clips_per_zone, "seconds": args.seconds, "gibbs": args.gibbs,
+        "transitions": args.transitions, "smoothing": args.smoothing, "feet": args.feet,
+        "types": tuple(args.movements) or None,
+        "walking_reference": False if args.no_walking_reference else None,
+    }  # fmt: skip
+    if given["transitions"] is not None and given["transitions"] < 0:
+        raise ConfigError("--transitions: give 0 (none) or more streams")
+    ms = MovementSettings(**{k: v for k, v in given.items() if v is not None})
+    parts = ["affectmotion", "evaluate", "--model", str(model), "--movements", *args.movements]
+    for flag, value in (("--corpus", args.corpus), ("--data", args.data), ("--out", args.out),
+                        ("--seed", args.seed), ("--clips-per-zone", ms.clips_per_cell),
+                        ("--seconds", ms.seconds), ("--gibbs", ms.gibbs),
+                        ("--transitions", ms.transitions), ("--smoothing", ms.smoothing),
+                        ("--recogniser", args.recogniser)):  # fmt: skip
+        if value is not None:
+            parts += [flag, str(value)]
+    parts += [] if ms.feet else ["--no-foot-ik"]
+    parts += [] if ms.walking_reference else ["--no-walking-reference"]
+    settings = EvaluationSettings(
+        out=Path(args.out), corpus=args.corpus, data=args.data, seed=args.seed,
+        recogniser=args.recogniser, progress=not args.quiet,
+        command=" ".join(shlex.quote(p) for p in parts),
+    )  # fmt: skip
+    log = None if args.quiet else lambda text: print(text, file=sys.stderr)
+    done = evaluate_movement(model, settings, ms, log)
+    print("\n".join(done.summary_lines()))
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from affectmotion.evaluate.protocols import (
         EvaluationSettings,
@@ -73,6 +125,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.model and args.files:
         raise ConfigError("give either --model M or --files FILE... (not both)")
     check_writable(Path(args.out) / "report.json")  # an unwritable --out fails now, not at the end
+    if args.movements is not None:
+        return _movement(args)
+    if args.no_walking_reference:
+        raise ConfigError("--no-walking-reference goes with --movements")
     paths = _expand(args.files) if args.files else None
     model = None if paths else resolve_model(args.model)  # a clear error when none is installed
     gen = _generation(args)
@@ -112,6 +168,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     common.add_model_option(p, "checkpoint to evaluate, or a shipped model: {models}")
     p.add_argument("--files", nargs="+", metavar="FILE", help="motion files (.bvh, .csv)")
+    p.add_argument(
+        "--movements", nargs="*", metavar="TYPE",
+        help="evaluate a model with a movement context per movement type (all its types, or "
+        "those named) and recorded zone: movement and affect recognition, jerk, skating, "
+        "transitions between types (defaults: 8 clips of 8 s per type and zone, 4 streams "
+        "per transition and zone)",
+    )  # fmt: skip
     p.add_argument("--labels", metavar="CSV", help="file,valence,arousal (or file,zone) per file")
     p.add_argument("--corpus", metavar="NAME", help="reference recordings (default: the "
                    "model's corpus, else bandai-walk)")  # fmt: skip
@@ -183,6 +246,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         const=False,
         help="do not score the model's unsmoothed frames as one more set",
     )
+    p.add_argument(
+        "--no-walking-reference", dest="no_walking_reference", action="store_true",
+        help="--movements: do not score the default walking model's walk alongside",
+    )  # fmt: skip
     p.add_argument("--recogniser", metavar="NPZ", help="reuse a saved recogniser")
     p.add_argument("--name", help="name of the scored file set in the report")
     p.add_argument("--csv-fps", dest="csv_fps", type=_positive_float, default=None,

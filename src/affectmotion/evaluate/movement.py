@@ -97,3 +97,18 @@ def root_motion(
         turn_rate=float(np.degrees(np.abs(d[:, 0]).mean() * fps)),
         heading_change=float(np.degrees(d[:, 0].sum())),
     )
+
+
+def frame_velocity(
+    motion: Motion | PointMotion, offset: float = 0.0, joint: str = FACING_JOINT
+) -> np.ndarray:
+    """``(F - 1, 3)`` the root's velocity between consecutive frames in the facing frame of
+    :func:`root_motion` (forward, side; units/s) and its ground speed: the per-frame form, for
+    sliding windows (a window's mean is :func:`root_motion`'s figures over it)."""
+    if motion.n_frames < 2:
+        raise ValueError(f"{motion.n_frames} frame(s): no root motion")
+    psi, ground = _facing(motion, joint)
+    d = ground_deltas(psi - offset, ground)[1:]
+    fps = float(motion.fps)
+    speed = np.linalg.norm(np.diff(ground, axis=0), axis=1) * fps
+    return np.stack([d[:, 2] * fps, d[:, 1] * fps, speed], axis=1)

@@ -26,6 +26,7 @@ from affectmotion.corpus.tempo import label_like
 from affectmotion.errors import ConfigError
 from affectmotion.evaluate import generation as G
 from affectmotion.evaluate.assembly import assemble_report, set_plot_data, summary_lines
+from affectmotion.evaluate.movement_report import movement_summary_lines
 from affectmotion.evaluate.recogniser import AffectRecogniser
 from affectmotion.evaluate.report import write_report
 from affectmotion.evaluate.scoring import (
@@ -123,7 +124,10 @@ class Evaluation:
 
     def summary_lines(self) -> list[str]:
         """What the command prints: the headline figures, the warnings, the files written."""
-        return [*summary_lines(self.report), f"wrote {self.json_path} and {self.html_path}"]
+        meta = self.report.get("meta")
+        movement = isinstance(meta, dict) and meta.get("mode") == "movement"
+        lines = movement_summary_lines(self.report) if movement else summary_lines(self.report)
+        return [*lines, f"wrote {self.json_path} and {self.html_path}"]
 
 
 def _say(log: Log | None, text: str) -> None:

@@ -100,6 +100,15 @@ def _fmt(v: object, digits: int = 3) -> str:
     return html.escape(str(v))
 
 
+#: the page style and the cell format the movement report shares (evaluate/movement_report.py)
+CSS = _CSS
+
+
+def format_value(v: object, digits: int = 3) -> str:
+    """A table cell: a float to ``digits`` places, '–' for a missing or non-finite value."""
+    return _fmt(v, digits)
+
+
 def _get(d: Mapping, *path: str) -> object:
     for p in path:
         if not isinstance(d, Mapping) or p not in d:
