@@ -7,6 +7,11 @@ for ``--seconds`` per client: frames received per second, inter-arrival times (m
 percentile, worst), and frames the server skipped for that client. The server's own view
 (tick count, late ticks, step time of the batched crowd) comes from ``/api/status``.
 
+With ``--steer`` every client also names a movement type (a model with a movement context:
+its types in turn, client ``i`` the ``i``-th) and a turn rate (15-30 degrees/s, left and right
+in turn), so the crowd steps with the switch and the steering of every agent: the live agent
+with movement and steering (``--model bandai-locomotion``).
+
 With ``--flooders K`` K more clients flood the server meanwhile (plain sockets in threads of
 another process, each sending ``--flood-rate`` malformed messages a second, 2000 by default,
 and reconnecting whenever they are closed): the well-behaved clients' rates show whether a
@@ -21,6 +26,7 @@ what a browser sees, so there is no ``--cpu-time`` here.
     python benchmarks/bench_serve.py --clients 1 8 16 32 --seconds 10
     python benchmarks/bench_serve.py --model model.npz --blas-threads 0   # OpenBLAS default
     python benchmarks/bench_serve.py --model bandai-walk --clients 20 --flooders 10
+    python benchmarks/bench_serve.py --model bandai-locomotion --clients 30 --steer
 """
 
 from __future__ import annotations
@@ -93,12 +99,24 @@ def start_server(model: Path, fps: float, blas_threads: int) -> tuple[subprocess
 
 
 async def client(
-    url: str, state: tuple[float, float], warmup: float, seconds: float, out: dict
+    url: str,
+    state: tuple[float, float],
+    warmup: float,
+    seconds: float,
+    out: dict,
+    steer: int | None = None,
 ) -> None:
     async with aiohttp.ClientSession() as http, http.ws_connect(url + "/ws") as ws:
         hello = json.loads((await ws.receive(timeout=30)).data)
         n_values = len(hello["names"]) * 3
         await ws.send_str(json.dumps({"type": "affect", "valence": state[0], "arousal": state[1]}))
+        if steer is not None:  # client `steer`'s movement type and turn rate
+            types = hello.get("movements")
+            if types:
+                move = types[steer % len(types)]
+                await ws.send_str(json.dumps({"type": "movement", "movement": move}))
+            turn = (15.0 + 5.0 * (steer % 4)) * (1 if steer % 2 else -1)
+            await ws.send_str(json.dumps({"type": "turn", "turn": turn}))
         t_start = time.monotonic() + warmup
         t_end = t_start + seconds
         arrivals, indices = [], []
@@ -172,7 +190,13 @@ def flood_process(url: str, n: int, rate: float, stop, queue) -> None:
 
 
 async def measure(
-    url: str, n: int, warmup: float, seconds: float, flooders: int = 0, rate: float = 2000.0
+    url: str,
+    n: int,
+    warmup: float,
+    seconds: float,
+    flooders: int = 0,
+    rate: float = 2000.0,
+    steer: bool = False,
 ) -> list[dict]:
     results = [{} for _ in range(n)]
     states = [ZONE_CENTRES[i % len(ZONE_CENTRES)] for i in range(n)]
@@ -183,7 +207,10 @@ async def measure(
         proc.start()
     try:
         await asyncio.gather(
-            *(client(url, states[i], warmup, seconds, results[i]) for i in range(n))
+            *(
+                client(url, states[i], warmup, seconds, results[i], i if steer else None)
+                for i in range(n)
+            )
         )
     finally:
         stop.set()
@@ -240,6 +267,9 @@ def main() -> int:
         "--flood-rate", type=float, default=2000.0, help="messages a second per flooder"
     )
     ap.add_argument(
+        "--steer", action="store_true", help="every client names a movement type and turns"
+    )
+    ap.add_argument(
         "--blas-threads",
         type=int,
         default=1,
@@ -259,7 +289,15 @@ def main() -> int:
             proc, url = start_server(model, args.fps, args.blas_threads)  # a fresh server per run
             try:
                 results = asyncio.run(
-                    measure(url, n, args.warmup, args.seconds, args.flooders, args.flood_rate)
+                    measure(
+                        url,
+                        n,
+                        args.warmup,
+                        args.seconds,
+                        args.flooders,
+                        args.flood_rate,
+                        args.steer,
+                    )
                 )
                 all_ok &= report(n, results, args.seconds, args.fps)
             finally:

@@ -139,8 +139,12 @@ def test_page_draws_streams_and_arousal_speeds_up_the_joints(server_url, browser
     s_low, s_high = joint_speed(low, FPS), joint_speed(high, FPS)
     print(f"mean joint speed: arousal -1 {s_low:.1f}, arousal +1 {s_high:.1f} (cm/s)")
     assert s_high > 1.15 * s_low
-    # this model has no tempo context: no tempo slider
+    # this model has no tempo context: no tempo slider; no movement context: no movement
+    # buttons; every model turns
     assert page.locator("#tempo-box").is_hidden()
+    assert page.locator("#movement-box").is_hidden()
+    assert page.locator("#movements button").count() == 0
+    assert page.locator("#turn-box").is_visible()
     assert not errors, errors
     page.close()
 
@@ -172,6 +176,74 @@ def test_the_tempo_slider_sets_the_pace_of_the_shipped_tempo_model(browser) -> N
         assert speeds[1] > 1.5 * speeds[0]
         page.locator("#tempo-auto").check()
         assert page.locator("#tempo-value").inner_text() == "From the affect."
+        assert not errors, errors
+        page.close()
+
+
+def root_motion_of(frames: list[dict], names: list[str]) -> tuple[float, float, float]:
+    """(velocity along where the hips face, speed (cm/s), how far the travel direction turned
+    left from the first half of ``frames`` to the second, degrees) of a Bandai figure."""
+    pos = np.array([f["pos"] for f in frames], np.float64).reshape(len(frames), -1, 3)
+    across = (pos[:, names.index("UpperLeg_L")] - pos[:, names.index("UpperLeg_R")]).mean(0)
+    forward = np.array([-across[2], across[0]]) / np.hypot(across[0], across[2])
+    root = pos[:, names.index("Hips")][:, [0, 2]]
+    seconds = (frames[-1]["frame"] - frames[0]["frame"]) / FPS
+    v = (root[-1] - root[0]) / seconds
+    half = len(root) // 2
+    d0, d1 = root[half] - root[0], root[-1] - root[half]
+    turned = np.degrees(np.arctan2(d1[0], d1[1]) - np.arctan2(d0[0], d0[1]))
+    return float(v @ forward), float(np.hypot(*v)), float((turned + 180) % 360 - 180)
+
+
+def test_movement_buttons_and_the_turn_control_steer_the_locomotion_model(browser) -> None:
+    from affectmotion.corpus.movement import LOCOMOTION
+
+    with serving("bandai-locomotion") as url:
+        page, errors = open_page(browser, url)
+        wait_for(page, "() => window.__frames && window.__frames.length > 10", timeout=30)
+        assert page.locator("#movement-box").is_visible()
+        assert page.locator("#movements button").all_inner_texts() == list(LOCOMOTION)
+        names = page.evaluate("window.__viewer.hello.names")
+
+        def button(m: str):
+            return page.locator(f'#movements button[data-movement="{m}"]')
+
+        def measure(seconds: float = 2.0) -> tuple[float, float, float]:
+            page.wait_for_timeout(1500)  # the switch's blend, then the new gait
+            t0 = page.evaluate("performance.now()")
+            page.wait_for_timeout(int(seconds * 1000))
+            return root_motion_of(frames_since(page, t0), names)
+
+        assert button("walk").get_attribute("aria-pressed") == "true"
+        walk = measure()
+        button("walk-back").click()
+        assert button("walk-back").get_attribute("aria-pressed") == "true"
+        assert button("walk").get_attribute("aria-pressed") == "false"
+        back = measure()
+        button("run").click()
+        run = measure()
+        print(f"velocity along the facing, speed (cm/s): walk {walk[:2]}, walk-back {back[:2]}, "
+              f"run {run[:2]}")  # fmt: skip
+        assert walk[0] > 40 and back[0] < -30 and run[0] > 40  # back moves backwards
+        assert run[1] > 1.3 * walk[1]
+
+        # the turn slider: its left end turns left (+), at the rate it shows
+        button("walk").click()
+        page.locator("#turn").fill("-90")
+        assert page.locator("#turn-value").inner_text() == "Turning left at 90 °/s."
+        left = measure()
+        page.locator("#turn").fill("90")
+        right = measure()
+        print(f"travel turned {left[2]:.0f} and {right[2]:.0f} degrees in 1 s")
+        assert left[2] > 45 and right[2] < -45
+        page.click("#straight")
+        assert page.locator("#turn-value").inner_text() == "Straight on."
+        # keys: Q turns left by 15 degrees/s a press, a digit picks a movement type
+        click_pad(page, 0.0, 0.0)  # the pad has the focus: the keys still work
+        page.keyboard.press("q")
+        assert page.locator("#turn-value").inner_text() == "Turning left at 15 °/s."
+        page.keyboard.press("2")
+        assert button("walk-back").get_attribute("aria-pressed") == "true"
         assert not errors, errors
         page.close()
 

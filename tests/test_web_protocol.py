@@ -50,6 +50,13 @@ def test_affect_message_parsed_and_clamped() -> None:
         ('{"type": "tempo", "tempo": false}', "bad_type"),
         ('{"type": "tempo", "tempo": NaN}', "bad_number"),
         ('{"type": "ping", "id": "' + "x" * 100 + '"}', "too_large"),
+        ('{"type": "movement"}', "missing_field"),
+        ('{"type": "movement", "movement": 3}', "bad_type"),
+        ('{"type": "movement", "movement": ["run"]}', "bad_type"),
+        ('{"type": "movement", "movement": "' + "r" * 40 + '"}', "too_large"),
+        ('{"type": "turn"}', "missing_field"),
+        ('{"type": "turn", "turn": "left"}', "bad_type"),
+        ('{"type": "turn", "turn": NaN}', "bad_number"),
         ("[" * 3000 + "]" * 3000, "too_large"),
         ("[" * 2000 + "]" * 2000, "bad_json"),
     ],
@@ -68,6 +75,14 @@ def test_tempo_message_parsed_clamped_or_given_back_to_the_affect() -> None:
     far = parse_message('{"type": "tempo", "tempo": 1e9}')
     assert far == protocol.Tempo(protocol.TEMPO_LIMIT, True)
     assert parse_message('{"type": "tempo", "tempo": null}') == protocol.Tempo(None)
+
+
+def test_movement_and_turn_messages_parsed_and_clamped() -> None:
+    assert parse_message('{"type": "movement", "movement": "run"}') == protocol.Movement("run")
+    assert parse_message('{"type": "movement", "movement": null}') == protocol.Movement(None)
+    assert parse_message('{"type": "turn", "turn": -30}') == protocol.Turn(-30.0, False)
+    far = parse_message('{"type": "turn", "turn": 1e9}')
+    assert far == protocol.Turn(protocol.TURN_LIMIT, True)
 
 
 def test_binary_and_oversized_messages_rejected() -> None:

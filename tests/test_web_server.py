@@ -382,3 +382,77 @@ def test_a_tempo_message_to_a_model_without_tempo_is_refused(checkpoint) -> None
     with pytest.raises(protocol.ProtocolError) as info:
         handle_text(session, hub, '{"type": "tempo", "tempo": 1}')
     assert info.value.code == "no_tempo" and session.tempo_target is None
+
+
+def test_a_movement_model_moves_and_turns_as_a_client_asks() -> None:
+    """The shipped bandai-locomotion model served: a client names walk-back, then run, and
+    turns; the acks, the hello and the streamed root say so."""
+    from affectmotion.pretrained import model_path
+
+    ckpt = load_checkpoint(model_path("bandai-locomotion"))
+
+    def facing_velocity(frames, names) -> tuple[float, float]:
+        """(speed along where the hips face, travel heading change in degrees) over frames."""
+        pos = np.array([f[4] for f in frames], np.float64)
+        l, r = names.index("UpperLeg_L"), names.index("UpperLeg_R")
+        across = (pos[:, l] - pos[:, r]).mean(axis=0)
+        forward = np.array([-across[2], across[0]]) / np.hypot(across[0], across[2])
+        root = pos[:, names.index("Hips")][:, [0, 2]]
+        v = np.diff(root, axis=0).mean(axis=0) * FPS
+        half = len(root) // 2
+        d0, d1 = root[half] - root[0], root[-1] - root[half]
+        turned = np.degrees(np.arctan2(d1[0], d1[1]) - np.arctan2(d0[0], d0[1]))
+        return float(v @ forward), float((turned + 180) % 360 - 180)
+
+    async def main() -> None:
+        hub = Hub(ckpt, fps=FPS, seed=4)
+        async with serving(hub) as url, aiohttp.ClientSession() as http:
+            ws = await http.ws_connect(url + "/ws")
+            hello = await hello_of(ws)
+            assert hello["movements"] == list(hub.movements) and "walk-back" in hello["movements"]
+            assert hello["movement"] == "walk" and hello["turn"] is None
+            assert hello["limits"]["turn"] == protocol.TURN_LIMIT
+            names = hello["names"]
+            walk, _ = await collect(ws, 60)
+            await ws.send_str(json.dumps({"type": "movement", "movement": "walk-back"}))
+            ack = await texts_until(ws, lambda m: m["type"] == "ack")
+            assert ack == {"type": "ack", "movement": "walk-back"}
+            await collect(ws, 45)  # the blend, then the new gait
+            back, _ = await collect(ws, 60)
+            forward = [facing_velocity(f, names)[0] for f in (walk, back)]
+            print(
+                f"speed along the hips' facing: walk {forward[0]:.0f}, walk-back {forward[1]:.0f}"
+            )
+            assert forward[0] > 40 and forward[1] < -30, forward
+            await ws.send_str(json.dumps({"type": "movement", "movement": "fly"}))
+            err = await texts_until(ws, lambda m: m["type"] == "error")
+            assert err["code"] == "bad_movement" and "walk-back" in err["message"]
+            await ws.send_str(json.dumps({"type": "movement", "movement": None}))
+            ack = await texts_until(ws, lambda m: m["type"] == "ack")
+            assert ack["movement"] == "walk"
+            await ws.send_str(json.dumps({"type": "turn", "turn": 90}))
+            ack = await texts_until(ws, lambda m: m["type"] == "ack")
+            assert ack == {"type": "ack", "turn": 90.0, "clamped": False}
+            await collect(ws, 45)
+            turning, _ = await collect(ws, 60)
+            _, turned = facing_velocity(turning, names)
+            print(f"travel turned {turned:.0f} degrees in 1 s at 90 degrees/s")
+            assert turned > 30, turned  # + turns left: the path bends left (~90 deg in 2 s)
+            await ws.close()
+
+    run(main())
+
+
+def test_a_movement_message_to_a_model_without_movements_is_refused(checkpoint) -> None:
+    from affectmotion.apps.web.server import handle_text
+
+    hub = Hub(checkpoint, fps=FPS, seed=1)
+    session = hub.join()
+    hello = hub.hello(session)
+    assert hub.movements == () and hello["movements"] is None and hello["movement"] is None
+    with pytest.raises(protocol.ProtocolError) as info:
+        handle_text(session, hub, '{"type": "movement", "movement": "run"}')
+    assert info.value.code == "no_movement" and session.movement is None
+    # every model can be turned
+    assert handle_text(session, hub, '{"type": "turn", "turn": -500}')["clamped"] is True
+    assert session.turn == -protocol.TURN_LIMIT

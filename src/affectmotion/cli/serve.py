@@ -13,6 +13,7 @@ examples:
   affectmotion serve --model runs/bandai/model.npz
   affectmotion serve --model model.npz --port 8000 --fps 30
   affectmotion serve                      # the pretrained model, if installed
+  affectmotion serve --model bandai-locomotion   # movement buttons (walk, run, side steps...)
 Open the printed address in a browser; every browser tab gets its own agent.
 """
 BLAS_HELP = (
@@ -36,7 +37,8 @@ def register(subparsers: Subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve a local web page where a character walks live, generated frame by frame by the model's
-    agent; a 2-D affect pad (valence x arousal, with the circumplex emotion words) steers it.
+    agent; a 2-D affect pad (valence x arousal, with the circumplex emotion words) steers it, a
+    turn control turns it and, for a model with a movement context, buttons pick the movement.
     Frames stream over a WebSocket; several browsers can watch at once, each with its own agent.
     Drop a BVH file on the page to play it."""
     if not (math.isfinite(args.fps) and 1.0 <= args.fps <= 240.0):

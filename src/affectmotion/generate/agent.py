@@ -24,15 +24,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from affectmotion.corpus.movement import movement_context, movement_types
+from affectmotion.corpus.movement import movement_types
 from affectmotion.errors import ConfigError
 from affectmotion.generate.export import rows_to_motion
 from affectmotion.generate.livefeet import LiveFeet
 from affectmotion.generate.sampler import UNSET, Sampler, Unset, sampler_for, stream_rngs
 from affectmotion.generate.seeding import pick_seed, root_start_of_end, seed_rows_from_motion
 from affectmotion.generate.smoothing import CausalFilter, Smoothing, smoothing_of
-from affectmotion.generate.steering import Steering
-from affectmotion.generate.switching import MovementSwitch
+from affectmotion.generate.steering import Steering, Targets, Turns
+from affectmotion.generate.switching import Movements, MovementSwitch, movement_kinds
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
 from affectmotion.model.checkpoint import Checkpoint
@@ -102,7 +102,8 @@ class Member:
     """One agent of a crowd, beyond its row of the crowd's batched arrays: its generator, where
     its trajectory starts, whether it is seeded, the zone and source of its seed, the seed's
     last row (``anchor``: the frame its trajectory is integrated from) and, in a recording
-    crowd, every row it generated since it was seeded."""
+    crowd, every row it generated since it was seeded and the turn its steering added to each
+    (radians; 0 where it was not steered)."""
 
     rng: np.random.Generator
     start: RootStart
@@ -111,6 +112,7 @@ class Member:
     zone: str | None = None
     source: str = ""
     rows: list[np.ndarray] = field(default_factory=list)
+    turns: list[float] = field(default_factory=list)
 
 
 class Crowd:
@@ -126,6 +128,10 @@ class Crowd:
     ``past`` (B, N*D) the model rows the next frame is conditioned on, ``frames`` (B,) frames
     generated since seeding, and ``track`` (the representation's
     :class:`~affectmotion.representation.stepwise.RootTrack`: where each agent stands).
+
+    Each agent may name a movement type, turn rate and target at every step (:meth:`step`):
+    ``switch`` (:class:`~affectmotion.generate.switching.MovementSwitch`) and ``steering``
+    (:class:`~affectmotion.generate.steering.Steering`) keep their state, one row per agent.
 
     ``smoothing`` filters what the agents show (``causal``, the default: a low-pass with about
     one frame of delay and no look-ahead, see :mod:`~affectmotion.generate.smoothing`;
@@ -188,6 +194,9 @@ class Crowd:
         self.filter: CausalFilter | None = None
         if self.smoothing.kind == "causal":
             self.filter = CausalFilter(self.smoothing, checkpoint.fps, n, self.D)
+        self.types = movement_types(self.coding)
+        self.switch = MovementSwitch(checkpoint, self.order * self.D, n)
+        self.steering = Steering(checkpoint.fps, n, self.types)
 
     def _default_start(self) -> RootStart:
         return self._seed_clip[1] if self._seed_clip is not None else RootStart()
@@ -225,6 +234,8 @@ class Crowd:
             self.filter.append()
         if self.track is not None:
             self.track = self.track.append(start)
+        self.switch.append()
+        self.steering.append()
         return len(self) - 1
 
     def remove(self, index: int) -> None:
@@ -237,6 +248,8 @@ class Crowd:
             self.filter.keep(keep)
         if self.track is not None:
             self.track = self.track.take(keep)
+        self.switch.keep(keep)
+        self.steering.keep(keep)
 
     def reset(self, index: int, start: RootStart | None = None) -> None:
         """Re-seed agent ``index`` at its next step (from a fresh window, its generator going
@@ -246,8 +259,9 @@ class Crowd:
         if start is not None:
             m.start = start
         m.seeded = False
-        m.rows = []
+        m.rows, m.turns = [], []
         self.frames[index] = 0
+        self.steering.clear(index)
 
     # -- stepping -----------------------------------------------------------------------------
     def _values(self, values: ArrayLike) -> np.ndarray:
@@ -286,11 +300,15 @@ class Crowd:
             _, placed = self.steps.step(anchors, fresh, np.zeros(len(todo), bool))
             self.track.put(np.array(todo), placed)
 
-    def step_rows(self, values: ArrayLike) -> np.ndarray:
-        """Advance every agent one frame in the public states ``values`` (B, L) or (L,);
-        returns the new rows (B, D), smoothed as the crowd's ``smoothing`` says, without making
-        poses."""
-        v = self._values(values)
+    def step_rows(self, values: ArrayLike, movement: Movements = None) -> np.ndarray:
+        """Advance every agent one frame in the public states ``values`` (B, L) or (L,), in the
+        movement types ``movement`` names (see :meth:`step`); returns the new rows (B, D),
+        smoothed as the crowd's ``smoothing`` says, without making poses."""
+        kinds = movement_kinds(self.coding, movement, len(self))
+        return self._step_rows(self._values(values), kinds)
+
+    def _step_rows(self, v: np.ndarray, kinds: np.ndarray) -> np.ndarray:
+        v = self.switch.take(v, kinds, self.past, self.frames)  # may blend the histories
         self._last_values = v
         if len(self) == 0:
             return np.zeros((0, self.D), np.float32)
@@ -308,25 +326,51 @@ class Crowd:
                 m.rows.append(row.copy())
         return rows
 
-    def step_context(self, values: ArrayLike) -> Poses:
-        """Advance every agent one frame in the public states ``values`` (B, L) or (L,)."""
+    def step_context(
+        self, values: ArrayLike, movement: Movements = None, turn: Turns = None,
+        target: Targets = None,
+    ) -> Poses:  # fmt: skip
+        """Advance every agent one frame in the public states ``values`` (B, L) or (L,), with
+        the movement types, turn rates and targets of :meth:`step`."""
         if self.steps is None or self.track is None:
             raise RuntimeError("this crowd was made with poses=False: use step_rows")
-        rows = self.step_rows(values)
-        if len(self) == 0:
+        n = len(self)
+        v, kinds = self._values(values), movement_kinds(self.coding, movement, n)
+        rates = self.steering.command(turn, target, kinds, self.types)  # picks types in kinds
+        rows = self._step_rows(v, kinds)
+        if n == 0:
             return self._poses(self.steps.empty(), np.zeros((0, self.D), np.float32))
         frame, self.track = self.steps.step(rows, self.track)
         if self.feet is not None:
             frame = self.feet.apply(frame, self.frames == 1, self.members)
+        frame, turned = self.steering.apply(frame, rates, kinds)
+        if self.record:
+            for m, t in zip(self.members, turned.tolist(), strict=True):
+                m.turns.append(t)
         return self._poses(frame, rows)
 
     def _poses(self, frame: FramePoses, rows: np.ndarray) -> Poses:
         return Poses(frame=self.frames - 1, context=self._last_values, rows=rows, **vars(frame))
 
-    def step(self, valence: ArrayLike, arousal: ArrayLike, *extra: ArrayLike) -> Poses:
-        """Advance every agent one frame; each argument is one number for all agents or one
+    def step(
+        self, valence: ArrayLike, arousal: ArrayLike, *extra: ArrayLike,
+        movement: Movements = None, turn: Turns = None, target: Targets = None,
+    ) -> Poses:  # fmt: skip
+        """Advance every agent one frame; each argument is one value for all agents or one
         per agent (extra context dimensions follow in the checkpoint's order; implied ones,
-        such as tempo, may be left out)."""
+        such as tempo, may be left out).
+
+        ``movement`` names the movement type of a model with a movement context (``walk``,
+        ``run``, ``walk-left``, ...; :mod:`affectmotion.corpus.movement`): one name, or a name
+        or None (the state's own units) per agent; a change of an agent's named type blends its
+        history into a recorded window of the new type over 10 frames
+        (:mod:`affectmotion.generate.switching`). ``turn`` (degrees/s, + turns left; a number,
+        or one or None per agent, an array NaN) turns an agent's path and heading beyond what
+        the model does; ``target`` ((x, z), or one or None per agent, an array (B, 2) NaN
+        rows) steers towards that point instead and, where no movement is named, picks walk,
+        a side step or walk-back for a model with a movement context
+        (:mod:`affectmotion.generate.steering`). An agent given a turn or a target stays
+        steered (turn 0 when given none) until it is reset."""
         n = len(self)
         cols = [
             np.broadcast_to(np.asarray(x, np.float32), (n,)) for x in (valence, arousal, *extra)
@@ -336,7 +380,8 @@ class Crowd:
                 f"this model's context has {self.L} dimensions ({', '.join(self.names)}), "
                 f"got {len(cols)} values"
             )
-        return self.step_context(np.stack(cols, axis=1) if n else np.zeros((0, len(cols))))
+        values = np.stack(cols, axis=1) if n else np.zeros((0, len(cols)))
+        return self.step_context(values, movement, turn, target)
 
     # -- what was generated -------------------------------------------------------------------
     def rows(self, index: int) -> np.ndarray:
@@ -345,6 +390,13 @@ class Crowd:
             raise ConfigError("this crowd does not record its rows: make it with record=True")
         r = self.members[index].rows
         return np.stack(r) if r else np.zeros((0, self.D), np.float32)
+
+    def turns(self, index: int) -> np.ndarray:
+        """The turn (radians) agent ``index``'s steering added at each of its :meth:`rows`
+        (needs ``record=True``)."""
+        if not self.record:
+            raise ConfigError("this crowd does not record its rows: make it with record=True")
+        return np.array(self.members[index].turns, np.float64)
 
     def motion(self, index: int, name: str = "agent") -> Motion | PointMotion:
         """Agent ``index``'s recorded frames as a motion (the poses it returned, before their
@@ -417,34 +469,18 @@ class Agent:
         target: Sequence[float] | None = None,
     ) -> Pose:
         """The next frame, generated in this state (extra context values follow in the
-        checkpoint's order; an implied one, such as a tempo model's tempo, may be left out).
-        ``movement`` names the movement type of a model with a movement context (``walk``,
-        ``run``, ``walk-left``, ...; :mod:`affectmotion.corpus.movement`). ``turn`` (degrees/s,
-        + turns left) turns the path and heading beyond what the model does; ``target`` (x, z)
-        steers towards that point instead and, without ``movement``, picks walk, a side step
-        or walk-back for a model with a movement context (:mod:`affectmotion.generate.steering`;
-        ``self.steering`` holds the state once steered). A change of the named movement type
-        blends the model's history into a recorded window of the new type over 10 frames
-        (:mod:`affectmotion.generate.switching`; ``self.switch``)."""
-        steer: Steering | None = getattr(self, "steering", None)
-        if turn is not None or target is not None or steer is not None:
-            if steer is None or self.frame == 0:
-                steer = self.steering = Steering(self.crowd.checkpoint.fps)
-            if target is not None:
-                turn, pick = steer.towards(target, movement_types(self.crowd.coding))
-                movement = movement or pick
-        if movement is None:
-            pose = self.crowd.step(valence, arousal, *extra)[0]
-        else:  # a change of type blends the history into the new type (generate/switching.py)
-            v = movement_context(self.crowd.coding, (valence, arousal, *extra), movement)
-            switch = getattr(self, "switch", None) or MovementSwitch(self.crowd.checkpoint)
-            self.switch = switch
-            if self.frame == 0:
-                switch.start(v)
-            else:
-                self.crowd.past[0] = switch.blend(self.crowd.past[0], v)
-            pose = self.crowd.step_context(v)[0]
-        return pose if steer is None else steer.apply(pose, turn or 0.0, movement)
+        checkpoint's order; an implied one, such as a tempo model's tempo, may be left out),
+        with the ``movement`` type, ``turn`` rate (degrees/s) or ``target`` (x, z) of
+        :meth:`Crowd.step` (its crowd's ``switch`` and ``steering`` hold their state)."""
+        aim = None if target is None else [target]
+        poses = self.crowd.step(valence, arousal, *extra, movement=movement, turn=turn, target=aim)
+        return poses[0]
+
+    @property
+    def position(self) -> np.ndarray | None:
+        """The steered ground position (x, z) of the last pose, None before the agent was
+        steered (given a turn or a target) and stepped."""
+        return self.crowd.steering.where(0)
 
     def reset(self, start: RootStart | None = None) -> None:
         """Start over from a fresh seed window at the next step."""
@@ -453,6 +489,10 @@ class Agent:
     def rows(self) -> np.ndarray:
         """Every row generated since the last reset (needs ``record=True``)."""
         return self.crowd.rows(0)
+
+    def turns(self) -> np.ndarray:
+        """The turn (radians) the steering added to each of :meth:`rows` (``record=True``)."""
+        return self.crowd.turns(0)
 
     def motion(self, name: str = "agent") -> Motion | PointMotion:
         """The recorded frames as a motion (needs ``record=True``)."""

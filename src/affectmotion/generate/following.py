@@ -44,16 +44,15 @@ def follow_path(
     agent = Agent(checkpoint, rng=rng, record=True, sampler=sampler, feet=False)
     used = []
     for t in range(n_frames):
-        steer = getattr(agent, "steering", None)
-        pos = steer.position if steer is not None and steer.position is not None else (0.0, 0.0)
-        target = follower.target(pos)
+        pos = agent.position
+        target = follower.target((0.0, 0.0) if pos is None else pos)
         move = movement or (types[int(kinds[t])] if types else None)  # the schedule's type
         pose = agent.step(*values[t], movement=move, target=target)
         used.append(pose.context)
         if follower.done:
             break
     member = agent.crowd.members[0]
-    rows = steer_rows(checkpoint, agent.rows(), np.array(agent.steering.turns))
+    rows = steer_rows(checkpoint, agent.rows(), agent.turns())
     order = int(checkpoint.model.order)
     return Generation(
         rows=rows[None],

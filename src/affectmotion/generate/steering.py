@@ -5,8 +5,9 @@ The model walks in its own body frame; steering adds a heading of its own on top
 frame's heading change, so the root's path, its heading and the whole figure turn with it while
 the model's own rows (and so its gait, its affect and its history) stay what it made. Offline
 that is :func:`steer_rows` (the heading-change column of the rows); live it is
-:class:`Steering`, which turns each pose about its root by the turn accumulated so far and moves
-it along its own steered path: integrating ``x_t = x_{t-1} + R(psi_t + theta_t) v_t`` is the
+:class:`Steering` (every agent of a :class:`~affectmotion.generate.agent.Crowd` at once, in
+arrays), which turns each pose about its root by the turn accumulated so far and moves it along
+its own steered path: integrating ``x_t = x_{t-1} + R(psi_t + theta_t) v_t`` is the
 same as rotating each model step ``x_t - x_{t-1}`` by ``theta_t``. Only the root transform
 (``root_position``, ``heading``, ``root_rotation``) and the world ``positions`` of a live pose
 are steered; its local joint rotations and BVH channels are the model's (the root joint's
@@ -20,7 +21,9 @@ angle, up to a limit, and suggests a movement type for a model with a movement c
 ``walk`` while the target moves (a path's look-ahead point) or is far; for a target that has
 stayed put for :data:`HELD` frames within ``near`` of the root, a side step, ``walk-back`` or
 ``walk`` by the target's angle from where the figure faces (so an agent backs off or side-steps
-to a point close behind or beside it, as a game controller would). The model cannot stand,
+to a point close behind or beside it, as a game controller would). An agent that names its
+movement type keeps it, and is steered so that that type's travel goes towards the target (a
+named ``walk-left`` side-steps along a path, facing across it). The model cannot stand,
 so an agent that has reached a fixed point circles it (model card).
 """
 
@@ -31,15 +34,14 @@ import itertools
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TypeVar
 
 import numpy as np
 
 from affectmotion.errors import ConfigError
 from affectmotion.mocap.kinematics import yaw_matrices
 from affectmotion.model.checkpoint import Checkpoint
+from affectmotion.representation.stepwise import FramePoses
 
-P = TypeVar("P")
 #: the travel direction of each movement type relative to where the figure faces (degrees)
 TRAVEL = {"walk": 0.0, "run": 0.0, "dash": 0.0, "walk-back": 180.0, "walk-left": 90.0,
           "walk-right": -90.0}  # fmt: skip
@@ -48,12 +50,14 @@ GAIN = 2.0  # turn rate per radian of heading error, 1/s
 HELD = 10  # frames a target stays put before it counts as fixed (side steps, backing off)
 
 
-def _wrap(a: float) -> float:
+def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def _yaw(theta: float) -> np.ndarray:
-    return yaw_matrices(np.array([theta]))[0]
+def _atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """atan2 of each pair by the C library's (numpy's SIMD arctan2 can differ in its last
+    bit: this keeps the steered frames those of plain float arithmetic, bit for bit)."""
+    return np.array(list(map(math.atan2, y.tolist(), x.tolist())), np.float64)
 
 
 def heading_column(checkpoint: Checkpoint) -> tuple[int, float]:
@@ -74,98 +78,224 @@ def steer_rows(checkpoint: Checkpoint, rows: np.ndarray, turn: np.ndarray) -> np
     return out
 
 
+#: the turn rates a crowd's agents are given: None, one for all, or one (or None) per agent
+Turns = float | Sequence[float | None] | np.ndarray | None
+#: the targets a crowd's agents are given: None, one (x, z) for all, or one (or None) per agent
+Targets = Sequence[float] | Sequence[Sequence[float] | None] | np.ndarray | None
+
+
+def turn_rates(turn: Turns, n: int) -> np.ndarray | None:
+    """The turn rate (degrees/s) of each of ``n`` agents, NaN where none is given, from
+    ``turn``: None (none), one number for all, or per agent a number or None (an array: NaN)."""
+    if turn is None:
+        return None
+    if np.ndim(turn) == 0:
+        if not math.isfinite(float(turn)):  # type: ignore[arg-type]
+            raise ConfigError(f"a turn rate must be a finite number (degrees/s), got {turn}")
+        return np.full(n, float(turn))  # type: ignore[arg-type]
+    if isinstance(turn, np.ndarray):
+        out = turn.astype(np.float64)
+    else:
+        out = np.array([np.nan if t is None else float(t) for t in turn], np.float64)
+    if out.shape != (n,) or np.isinf(out).any():
+        raise ConfigError(f"{n} agents need {n} finite turn rates (or one for all), got {turn}")
+    return out
+
+
+def target_points(target: Targets, n: int) -> np.ndarray | None:
+    """The target (x, z) of each of ``n`` agents, NaN rows where none is given, from
+    ``target``: None (none), one (x, z) for all, or per agent an (x, z) or None (an array
+    ``(n, 2)``: NaN rows)."""
+    if target is None:
+        return None
+    if isinstance(target, np.ndarray) and target.shape == (n, 2):
+        out = target.astype(np.float64)
+        if np.isinf(out).any() or (np.isnan(out).any(axis=1) != np.isnan(out).all(axis=1)).any():
+            raise ConfigError("targets must be finite (x, z) points (a NaN row: no target)")
+        return out
+    one = len(target) == 2 and all(isinstance(t, int | float | np.number) for t in target)
+    given = [target] * n if one else list(target)
+    if len(given) != n:
+        raise ConfigError(f"{n} agents need {n} (x, z) targets (or one for all), got {len(given)}")
+    out = np.full((n, 2), np.nan)
+    for i, t in enumerate(given):
+        if t is not None:
+            p = np.asarray(t, np.float64)
+            if p.shape != (2,) or not np.isfinite(p).all():
+                raise ConfigError(f"a target is a finite (x, z) point, got {t!r}")
+            out[i] = p
+    return out
+
+
+#: the pick of :meth:`Steering.towards` for a fixed target, by code
+PICKS = ("walk", "walk-back", "walk-left", "walk-right")
+
+
 class Steering:
-    """One live agent's steering: the turn accumulated so far (``theta``, radians), its
-    steered ground position and the model's last root position."""
+    """The steering of every agent of a crowd, in arrays with one row per agent: ``on``
+    whether it is steered (it was given a turn or a target since it joined), ``theta`` the
+    turn accumulated so far (radians), ``position`` its steered ground position (x, z; NaN
+    before its first steered frame), ``model`` the model's last root (x, z), ``heading`` the
+    steered heading of its last pose, ``offset`` the travel direction of its movement type
+    relative to its facing (radians, :data:`TRAVEL`), ``track`` its last steered positions
+    (``count`` of them, newest last) and its last ``target`` with the frames it has stayed put
+    (``held``). Every method works on the rows ``index`` of the agents it is given."""
 
-    def __init__(self, fps: float, max_turn: float = MAX_TURN, gain: float = GAIN) -> None:
+    def __init__(
+        self,
+        fps: float,
+        n: int = 0,
+        types: Sequence[str] = (),
+        max_turn: float = MAX_TURN,
+        gain: float = GAIN,
+    ) -> None:
         self.fps = float(fps)
+        # the travel direction of each of the model's movement types (radians), NaN for none
+        self.travel_of = np.radians([*(TRAVEL.get(m, 0.0) for m in types), np.nan])
         self.max_turn, self.gain = float(max_turn), float(gain)
-        self.theta = 0.0
-        self.position: np.ndarray | None = None  # steered (x, z)
-        self._model: np.ndarray | None = None  # the model's last (x, z)
-        self._track: list[np.ndarray] = []
-        self.heading = 0.0  # steered hips heading of the last pose
-        self.movement = "walk"
-        self.turns: list[float] = []  # the turn (radians) added at each frame
-        self._target: np.ndarray | None = None
-        self._held = 0  # frames the target has not moved
+        self.kept = max(int(self.fps // 2), 1) + 1  # positions of the last half second
+        self.on = np.zeros(n, bool)
+        for name, value in self._blank(n).items():
+            setattr(self, name, value)
 
-    def travel(self) -> float | None:
-        """Direction of the root's steered velocity over the last half second (radians, 0 =
-        +Z), None while it has not moved."""
-        if len(self._track) < 2:
-            return None
-        d = self._track[-1] - self._track[0]
-        if float(np.hypot(*d)) < 1e-6:
-            return None
-        return math.atan2(float(d[0]), float(d[1]))
+    def _blank(self, n: int) -> dict[str, np.ndarray]:
+        nan2 = np.full((n, 2), np.nan)
+        return {"theta": np.zeros(n), "position": nan2, "model": nan2.copy(),
+                "heading": np.zeros(n), "offset": np.zeros(n),
+                "track": np.zeros((n, self.kept, 2)), "count": np.zeros(n, np.int64),
+                "target": nan2.copy(), "held": np.zeros(n, np.int64)}  # fmt: skip
+
+    def append(self) -> None:
+        """One more agent, not steered yet."""
+        self.on = np.append(self.on, False)
+        for name, value in self._blank(1).items():
+            setattr(self, name, np.concatenate([getattr(self, name), value]))
+
+    def keep(self, keep: np.ndarray) -> None:
+        """Keep only the agents where ``keep`` (B,) is True."""
+        for name in ("on", *self._blank(0)):
+            setattr(self, name, getattr(self, name)[keep])
+
+    def clear(self, index: int) -> None:
+        """Agent ``index`` starts its steering over (a reset agent): no turn, no position."""
+        for name, value in self._blank(1).items():
+            getattr(self, name)[index] = value[0]
+
+    def where(self, index: int) -> np.ndarray | None:
+        """Agent ``index``'s steered ground position (x, z), None before its first frame."""
+        p = self.position[index]
+        return None if np.isnan(p[0]) else p.copy()
+
+    def travel(self, index: np.ndarray) -> np.ndarray:
+        """Direction of each agent's steered velocity over the last half second (radians, 0 =
+        +Z), NaN where it has not moved."""
+        c = self.count[index]
+        first = self.track[index, np.clip(self.kept - c, 0, self.kept - 1)]
+        d = self.track[index, -1] - first
+        ok = (c >= 2) & (np.hypot(d[:, 0], d[:, 1]) >= 1e-6)
+        return np.where(ok, _atan2(d[:, 0], d[:, 1]), np.nan)
 
     def towards(
-        self, target: Sequence[float], types: Sequence[str] = (), near: float = 150.0
-    ) -> tuple[float, str | None]:
-        """(turn rate in degrees/s, movement type or None) that steer towards ``target``
-        (x, z); a movement only when ``types`` (the model's) has the one it picks."""
-        if self.position is None:
-            return 0.0, None
-        d = np.asarray(target, np.float64) - self.position
-        dist = float(np.hypot(*d))
-        if dist < 1e-6:
-            return 0.0, None
-        target = np.asarray(target, np.float64)
-        moved = self._target is None or float(np.hypot(*(target - self._target))) > 1.0
-        self._held = 0 if moved else self._held + 1
-        self._target = target
-        want = math.atan2(float(d[0]), float(d[1]))
-        travel = self.travel()
-        offset = math.radians(TRAVEL.get(self.movement, 0.0))
-        if travel is None:
-            travel = self.heading + offset
-        facing = travel - offset
-        pick = "walk"
-        if dist < near and self._held >= HELD:  # a fixed target, not a path's look-ahead
-            a = math.degrees(_wrap(want - facing))
-            pick = "walk-back" if abs(a) > 120 else "walk" if abs(a) < 60 else (
-                "walk-left" if a > 0 else "walk-right")  # fmt: skip
-        movement = pick if pick in types else None
-        offset = math.radians(TRAVEL.get(movement or self.movement, 0.0))
+        self,
+        index: np.ndarray,
+        targets: np.ndarray,
+        types: Sequence[str] = (),
+        near: float = 150.0,
+        named: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(turn rates in degrees/s, movement types or -1) that steer agents ``index``
+        towards ``targets`` (len(index), 2) of (x, z); a type (an index into ``types``, the
+        model's) only where ``types`` has the one picked. An agent whose type is ``named``
+        (indices into ``types``, -1: none) is steered so that that type's travel (a side
+        step's, walk-back's) goes towards the target."""
+        index = np.asarray(index, np.int64)
+        turn = np.zeros(len(index))
+        kind = np.full(len(index), -1, np.int64)
+        d = np.asarray(targets, np.float64) - self.position[index]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        go = np.flatnonzero(~np.isnan(dist) & (dist >= 1e-6))
+        if not len(go):
+            return turn, kind
+        i, d, dist, target = index[go], d[go], dist[go], np.asarray(targets, np.float64)[go]
+        prev = self.target[i]
+        moved = np.isnan(prev[:, 0]) | (np.hypot(*(target - prev).T) > 1.0)
+        self.held[i] = np.where(moved, 0, self.held[i] + 1)
+        self.target[i] = target
+        want = _atan2(d[:, 0], d[:, 1])
+        travel, offset = self.travel(i), self.offset[i]
+        facing = np.where(np.isnan(travel), self.heading[i] + offset, travel) - offset
+        a = np.degrees(_wrap(want - facing))
+        code = np.where(np.abs(a) > 120, 1, np.where(np.abs(a) < 60, 0, np.where(a > 0, 2, 3)))
+        code = np.where((dist < near) & (self.held[i] >= HELD), code, 0)  # a fixed target
+        of_pick = np.array([list(types).index(p) if p in types else -1 for p in PICKS])
+        kind[go] = of_pick[code]
+        picked = kind[go] >= 0
+        offset = np.where(picked, np.radians([TRAVEL[p] for p in PICKS])[code], offset)
+        if named is not None:  # the named type's travel, not the pick's
+            own = np.asarray(named, np.int64)[go]
+            offset = np.where(own >= 0, self.travel_of[own], offset)
         err = _wrap(want - (facing + offset))
-        turn = float(np.clip(math.degrees(self.gain * err), -self.max_turn, self.max_turn))
-        return turn, movement
+        turn[go] = np.clip(np.degrees(self.gain * err), -self.max_turn, self.max_turn)
+        return turn, kind
 
-    def apply(self, pose: P, turn: float, movement: str | None = None) -> P:
-        """``pose`` (a :class:`~affectmotion.generate.agent.Pose`) turned by ``turn``
-        degrees/s more than the model turned, about its root, on the steered path."""
-        p: Any = pose
-        model = np.asarray(p.root_position, np.float64)[[0, 2]]
-        if self.position is None:
-            self.position = model.copy()
-            dtheta = 0.0
-        else:
-            dtheta = math.radians(float(turn)) / self.fps
-            self.theta += dtheta
-            self.position = self.position + _yaw(self.theta)[np.ix_([0, 2], [0, 2])] @ (
-                model - self._model
-            )
-        self.turns.append(dtheta)
-        self._model = model
-        self._track = [*self._track[-int(self.fps // 2) :], self.position.copy()]
-        if movement is not None:
-            self.movement = movement
-        R = _yaw(self.theta)
-        root = np.asarray(p.root_position, np.float64)
-        new_root = np.array([self.position[0], root[1], self.position[1]])
-        positions = (np.asarray(p.positions, np.float64) - root) @ R.T + new_root
-        self.heading = float(p.heading) + self.theta
-        return dataclasses.replace(
-            p,
-            root_position=new_root.astype(np.asarray(p.root_position).dtype),
-            heading=self.heading,
-            root_rotation=(R @ np.asarray(p.root_rotation, np.float64)).astype(
-                np.asarray(p.root_rotation).dtype
-            ),
-            positions=positions.astype(np.asarray(p.positions).dtype),
-        )
+    def command(
+        self, turn: Turns, target: Targets, kinds: np.ndarray, types: Sequence[str]
+    ) -> np.ndarray | None:
+        """Take one frame's turns and targets for every agent: those given one are steered
+        from now on; those given a target get the turn towards it (instead of a turn given)
+        and, where ``kinds`` (B,) names no type (-1), the type :meth:`towards` picks (set in
+        ``kinds``). Returns the turn rates (B,) (degrees/s, NaN: none), None if none."""
+        n = len(self.on)
+        rates, targets = turn_rates(turn, n), target_points(target, n)
+        if rates is not None:
+            self.on |= ~np.isnan(rates)
+        if targets is not None:
+            aim = np.flatnonzero(~np.isnan(targets[:, 0]))
+            self.on[aim] = True
+            rate, pick = self.towards(aim, targets[aim], types, named=kinds[aim])
+            rates = np.full(n, np.nan) if rates is None else rates
+            rates[aim] = rate
+            kinds[aim] = np.where(kinds[aim] >= 0, kinds[aim], pick)
+        return rates
+
+    def apply(
+        self, frame: FramePoses, turn: np.ndarray | None, kinds: np.ndarray
+    ) -> tuple[FramePoses, np.ndarray]:
+        """``frame`` with the poses of the steered agents turned by ``turn`` (B,) (degrees/s,
+        NaN or None: 0) more than the model turned, about their roots, on their steered paths;
+        ``kinds`` (B,) the movement type each named (an index into ``types``, -1: none, the
+        one it had). Returns the new frame and the turn added to each agent (radians)."""
+        added = np.zeros(len(self.on))
+        index = np.flatnonzero(self.on)
+        if not len(index):
+            return frame, added
+        turn = np.zeros(len(index)) if turn is None else np.nan_to_num(turn[index])
+        offset = self.travel_of[kinds[index]]
+        root = np.asarray(frame.root_position[index], np.float64)
+        model = root[:, [0, 2]]
+        first = np.isnan(self.position[index, 0])
+        dtheta = np.where(first, 0.0, np.radians(np.asarray(turn, np.float64)) / self.fps)
+        theta = self.theta[index] + dtheta
+        R = yaw_matrices(theta)
+        ground = np.ascontiguousarray(R[:, ::2, ::2])  # the yaws' (x, z) parts
+        step = (ground @ (model - self.model[index])[..., None])[..., 0]
+        position = np.where(first[:, None], model, self.position[index] + step)
+        self.theta[index], self.position[index], self.model[index] = theta, position, model
+        self.track[index] = np.concatenate([self.track[index, 1:], position[:, None]], axis=1)
+        self.count[index] = np.minimum(self.count[index] + 1, self.kept)
+        self.offset[index] = np.where(np.isnan(offset), self.offset[index], offset)
+        self.heading[index] = np.asarray(frame.heading[index], np.float64) + theta
+        new_root = np.stack([position[:, 0], root[:, 1], position[:, 1]], axis=1)
+        rel = np.asarray(frame.positions[index], np.float64) - root[:, None]
+        out = {"positions": rel @ R.transpose(0, 2, 1) + new_root[:, None],
+               "heading": self.heading[index], "root_position": new_root,
+               "root_rotation": R @ np.asarray(frame.root_rotation[index], np.float64)}  # fmt: skip
+        for name, value in out.items():
+            whole = np.array(getattr(frame, name), copy=True)
+            whole[index] = value
+            out[name] = whole
+        added[index] = dtheta
+        return dataclasses.replace(frame, **out), added
 
 
 class PathFollower:

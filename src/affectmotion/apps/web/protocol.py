@@ -8,6 +8,12 @@ with a ``type``:
 - ``{"type": "tempo", "tempo": t}``: for a model with a tempo context, walk at tempo ``t``
   (standard deviations of the training clips' speeds, clamped to ``[-TEMPO_LIMIT,
   TEMPO_LIMIT]``) instead of the affect's; ``"tempo": null`` gives the pace back to the affect.
+- ``{"type": "movement", "movement": m}``: for a model with a movement context, move in
+  movement type ``m`` (a name the ``hello``'s ``movements`` lists; a change blends into it);
+  ``"movement": null`` goes back to the model's default type (walk).
+- ``{"type": "turn", "turn": w}``: turn the agent's path and heading at ``w`` degrees/s beyond
+  what the model does (+ turns left; clamped to ``[-TURN_LIMIT, TURN_LIMIT]``; 0 walks on
+  straight).
 - ``{"type": "reset"}``: restart the agent from a fresh seed window.
 - ``{"type": "pause", "paused": true|false}``: stop or resume stepping this client's agent.
 - ``{"type": "ping", "id": x}``: answered by ``{"type": "pong", "id": x, ...}``.
@@ -42,6 +48,10 @@ MAX_MESSAGE_BYTES = 4096
 AFFECT_LIMIT = 3.0
 #: Tempo values are clamped to this range (standard deviations of the training speeds).
 TEMPO_LIMIT = 4.0
+#: Turn rates are clamped to this range (degrees per second).
+TURN_LIMIT = 120.0
+#: Longest movement name a client may send (characters).
+MAX_MOVEMENT_NAME = 32
 #: The affect pad's extent in the page: [-1, 1] plus room for exaggeration.
 PAD_LIMIT = 1.5
 #: Longest ping id echoed back (characters of its JSON form).
@@ -49,7 +59,7 @@ MAX_PING_ID = 64
 
 FRAME_HEADER = struct.Struct("<Ifff")
 
-MESSAGE_TYPES = ("affect", "tempo", "reset", "pause", "ping")
+MESSAGE_TYPES = ("affect", "tempo", "movement", "turn", "reset", "pause", "ping")
 
 
 class ProtocolError(ValueError):
@@ -78,6 +88,17 @@ class Tempo:
 
 
 @dataclass(frozen=True)
+class Movement:
+    movement: str | None  # None: the model's default type
+
+
+@dataclass(frozen=True)
+class Turn:
+    turn: float  # degrees per second, + turns left
+    clamped: bool = False
+
+
+@dataclass(frozen=True)
 class Reset:
     pass
 
@@ -92,7 +113,7 @@ class Ping:
     id: Any
 
 
-ClientMessage = Affect | Tempo | Reset | Pause | Ping
+ClientMessage = Affect | Tempo | Movement | Turn | Reset | Pause | Ping
 
 
 def _reject_constant(name: str) -> float:
@@ -147,6 +168,18 @@ def parse_message(data: str | bytes) -> ClientMessage:
             return Tempo(None)
         t, clamped = _number(obj, "tempo", TEMPO_LIMIT)
         return Tempo(t, clamped)
+    if kind == "movement":
+        if "movement" not in obj:
+            raise ProtocolError("missing_field", "movement message without 'movement'")
+        m = obj["movement"]
+        if m is not None and not isinstance(m, str):
+            raise ProtocolError("bad_type", "movement must be a movement name or null")
+        if m is not None and len(m) > MAX_MOVEMENT_NAME:
+            raise ProtocolError("too_large", f"movement name longer than {MAX_MOVEMENT_NAME}")
+        return Movement(m)
+    if kind == "turn":
+        t, clamped = _number(obj, "turn", TURN_LIMIT)
+        return Turn(t, clamped)
     if kind == "reset":
         return Reset()
     if kind == "pause":

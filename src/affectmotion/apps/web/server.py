@@ -252,6 +252,22 @@ def handle_text(session: Session, hub: Hub, data: str) -> dict[str, Any] | None:
             )
         session.set_tempo(msg.tempo)
         return {"type": "ack", "tempo": msg.tempo, "clamped": msg.clamped}
+    if isinstance(msg, protocol.Movement):
+        if not hub.movements:
+            raise protocol.ProtocolError(
+                "no_movement", "this model has no movement context: it only walks"
+            )
+        try:
+            movement = hub.set_movement(session, msg.movement)
+        except ValueError:
+            shown = ", ".join(hub.movements)
+            raise protocol.ProtocolError(
+                "bad_movement", f"unknown movement {msg.movement!r}; choose one of {shown}"
+            ) from None
+        return {"type": "ack", "movement": movement}
+    if isinstance(msg, protocol.Turn):
+        session.set_turn(msg.turn)
+        return {"type": "ack", "turn": msg.turn, "clamped": msg.clamped}
     if isinstance(msg, protocol.Reset):
         session.request_reset()
         return None

@@ -2,7 +2,8 @@
 
 A :class:`Hub` owns every connected browser's :class:`Session`. Once per tick (``1 / fps``
 seconds, scheduled on absolute time so the rate does not drift) it moves each session's affect
-a little towards what the browser commands, steps ALL agents in one batched computation (one
+a little towards what the browser commands, steps ALL agents in one batched computation, each
+in its session's movement type and turn rate (one
 :class:`~affectmotion.generate.agent.Crowd` with a member per active session, run in a worker
 thread so the event loop keeps answering messages meanwhile), and queues each session's new
 frame in its :class:`Outbox`. A slow reader only loses its own oldest frames.
@@ -30,6 +31,7 @@ import numpy as np
 
 from affectmotion.apps.web import protocol
 from affectmotion.apps.web.figure import figure_info
+from affectmotion.corpus.movement import default_movement, movement_types
 from affectmotion.corpus.tempo import TEMPO
 from affectmotion.errors import ConfigError
 from affectmotion.generate.agent import Crowd
@@ -102,7 +104,7 @@ def _never() -> bool:
 
 class Session:
     """One connected browser: the affect it commands, the affect its agent runs at, its
-    generator, its frame counter and its outbox."""
+    movement type and turn rate, its generator, its frame counter and its outbox."""
 
     def __init__(self, sid: str, rng: np.random.Generator) -> None:
         self.id = sid
@@ -111,6 +113,8 @@ class Session:
         self.current = np.zeros(2, np.float64)  # what the agent runs at
         self.tempo_target: float | None = None  # commanded tempo; None: the affect's
         self.tempo: float | None = None  # the tempo the agent runs at; None: the affect's
+        self.movement: str | None = None  # the movement type (a movement model's; else None)
+        self.turn: float | None = None  # turn rate, degrees/s; None: never steered
         self.paused = False
         #: Asked each tick; True keeps the agent out of the crowd (no frames) meanwhile.
         self.held: Callable[[], bool] = _never
@@ -144,6 +148,10 @@ class Session:
             self.tempo = None if self.tempo_target is None else goal
         else:
             self.tempo = start + math.copysign(max_step, goal - start)
+
+    def set_turn(self, turn: float) -> None:
+        """Turn at ``turn`` degrees/s beyond what the model does (+ turns left)."""
+        self.turn = protocol.clamp(turn, protocol.TURN_LIMIT)
 
     def request_reset(self, reason: str = "agent reset") -> None:
         self.reset_requested = True
@@ -192,6 +200,9 @@ class Hub:
         self._has_affect = "valence" in names and "arousal" in names
         implied = checkpoint.context.implied
         self._tempo_col = names.index(TEMPO) if self._has_affect and TEMPO in implied else None
+        #: the movement types a client may choose (empty: the model has no movement context)
+        self.movements = movement_types(checkpoint.context)
+        self.default_movement = default_movement(checkpoint.context)
         # without valence/arousal names the pad drives the first dimensions
         self._affect_cols = list(range(min(2, self.n_context)))
         self._seeds = np.random.SeedSequence(seed)
@@ -245,9 +256,16 @@ class Hub:
             "fps": self.fps,
             **self.figure,
             "affect": {"valence": float(session.target[0]), "arousal": float(session.target[1])},
-            "limits": {"affect": protocol.AFFECT_LIMIT, "pad": protocol.PAD_LIMIT},
+            "limits": {
+                "affect": protocol.AFFECT_LIMIT,
+                "pad": protocol.PAD_LIMIT,
+                "turn": protocol.TURN_LIMIT,
+            },
             "context": list(self.checkpoint.context.names),
             "tempo": self._describe_tempo(session),
+            "movements": list(self.movements) or None,
+            "movement": session.movement,
+            "turn": session.turn,
             "zones": sorted(self.checkpoint.seeds),
             "model": {
                 "name": self.name,
@@ -287,6 +305,7 @@ class Hub:
             raise HubFull(f"the server already serves {self.max_clients} clients; try later")
         rng = np.random.default_rng(self._seeds.spawn(1)[0])
         session = Session(f"s{next(self._ids)}", rng)
+        session.movement = self.default_movement
         self.sessions[session.id] = session
         if self._wake is not None:
             self._wake.set()
@@ -321,12 +340,24 @@ class Hub:
                 s.outbox.put_text(json.dumps(notice))
 
     # -- stepping -------------------------------------------------------------------------------
-    def _step(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        """One frame for every member (worker thread): positions (B, P, 3), root (B, 3),
-        heading (B,), and the time it took in ms."""
+    def set_movement(self, session: Session, movement: str | None) -> str:
+        """Move ``session``'s agent in ``movement`` (None: the default type); the type set.
+        ValueError for a name the model does not have (the caller answers the client)."""
+        movement = self.default_movement if movement is None else movement
+        if movement not in self.movements:
+            raise ValueError(f"unknown movement {movement!r}; choose one of {self.movements}")
+        session.movement = movement
+        return movement
+
+    def _step(
+        self, values: np.ndarray, movement: list[str | None] | None, turn: list[float | None]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """One frame for every member (worker thread), each in its movement type and turn:
+        positions (B, P, 3), root (B, 3), heading (B,), and the time it took in ms."""
         t0 = time.perf_counter()
+        turns = turn if any(t is not None for t in turn) else None
         with np.errstate(over="ignore"):  # saturating sigmoids far outside the training range
-            poses = self.crowd.step_context(values)
+            poses = self.crowd.step_context(values, movement, turns)
         ms = (time.perf_counter() - t0) * 1000.0
         return poses.positions, poses.root_position, poses.heading, ms
 
@@ -360,8 +391,12 @@ class Hub:
             s.follow(step)
         members = list(self.members)
         values = self._values(tempo_step=step)
+        movement = [s.movement for s in members] if self.movements else None
+        turn = [s.turn for s in members]
         loop = asyncio.get_running_loop()
-        pos, root, heading, ms = await loop.run_in_executor(self._executor, self._step, values)
+        pos, root, heading, ms = await loop.run_in_executor(
+            self._executor, self._step, values, movement, turn
+        )
         self.step_ms.append(ms)
         self.ticks += 1
         for i, s in enumerate(members):

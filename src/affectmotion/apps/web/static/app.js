@@ -31,6 +31,8 @@
     retryMs: 500,
     target: { valence: 0, arousal: 0 },
     tempo: null, // the tempo set with the slider; null: the affect's
+    movement: null, // the movement type chosen (movement models); null: the server's default
+    turn: 0, // the turn rate asked (degrees/s, + turns left)
     current: null,
     paused: false,
     live: null, // latest live frame {frame, valence, arousal, stepMs, pos}
@@ -109,6 +111,8 @@
       }
       if (state.paused) send({ type: "pause", paused: true });
       setupTempo(msg.tempo);
+      setupMovement(msg);
+      setupTurn(msg);
       drawPad();
     } else if (msg.type === "error") {
       showMessage("server: " + msg.message, true);
@@ -245,6 +249,88 @@
   const sendAffect = throttle(() =>
     send({ type: "affect", valence: state.target.valence, arousal: state.target.arousal }));
   const sendTempo = throttle(() => send({ type: "tempo", tempo: state.tempo }));
+  const sendTurn = throttle(() => send({ type: "turn", turn: state.turn }));
+
+  // ---------------------------------------------------------------- movement (movement models)
+  function setupMovement(h) {
+    const types = h.movements;
+    const list = $("movements");
+    $("movement-box").hidden = !types;
+    list.textContent = "";
+    if (!types) return;
+    // a reconnect keeps the chosen type
+    if (state.movement !== null && types.includes(state.movement)) chooseMovement(state.movement);
+    else state.movement = h.movement;
+    types.forEach((m, i) => {
+      const b = document.createElement("button");
+      b.type = "button";
+      b.textContent = m;
+      b.dataset.movement = m;
+      b.title = "key " + (i + 1);
+      b.addEventListener("click", () => chooseMovement(m));
+      list.appendChild(b);
+    });
+    $("movement-keys").textContent = String(types.length);
+    markMovement();
+  }
+
+  function chooseMovement(m) {
+    state.movement = m;
+    send({ type: "movement", movement: m });
+    markMovement();
+  }
+
+  function markMovement() {
+    for (const b of $("movements").children) {
+      b.setAttribute("aria-pressed", String(b.dataset.movement === state.movement));
+    }
+  }
+
+  // ---------------------------------------------------------------- turn (every model)
+  function turnLimit() {
+    return (state.hello && state.hello.limits && state.hello.limits.turn) || 120;
+  }
+
+  function turnText() {
+    const t = state.turn;
+    if (t === 0) return "Straight on.";
+    return "Turning " + (t > 0 ? "left" : "right") + " at " + Math.abs(t).toFixed(0) + " °/s.";
+  }
+
+  function showTurn() {
+    $("turn").value = String(-state.turn); // the slider's left end turns left
+    $("turn-value").textContent = turnText();
+  }
+
+  function setTurn(t, now) {
+    const L = turnLimit();
+    state.turn = Math.max(-L, Math.min(L, t));
+    showTurn();
+    sendTurn(now);
+  }
+
+  function setupTurn(h) {
+    const L = turnLimit();
+    $("turn").min = String(-L);
+    $("turn").max = String(L);
+    if (state.turn !== 0) setTurn(state.turn, true); // a reconnect keeps the turn
+    else showTurn();
+  }
+
+  $("turn").addEventListener("input", (ev) => setTurn(-parseFloat(ev.target.value), false));
+  $("straight").addEventListener("click", () => setTurn(0, true));
+  document.addEventListener("keydown", (ev) => {
+    const t = ev.target;
+    if ((t && /^(INPUT|TEXTAREA|SELECT)$/.test(t.tagName)) || ev.ctrlKey || ev.metaKey || ev.altKey) return;
+    const k = ev.key.toLowerCase();
+    if (k === "q" || k === "e") setTurn(state.turn + (k === "q" ? 15 : -15), false);
+    else if (k === "w") setTurn(0, true);
+    else if (/^[1-9]$/.test(k) && state.hello && state.hello.movements) {
+      const m = state.hello.movements[parseInt(k, 10) - 1];
+      if (m) chooseMovement(m);
+    } else return;
+    ev.preventDefault();
+  });
 
   // ---------------------------------------------------------------- tempo (tempo models only)
   function tempoText() {
