@@ -7,14 +7,13 @@
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_movement.py crowd [--agents 10 30 60]
 
 ``types``: per movement type, the recordings' root velocity relative to where the figure faces
-(forward, side: + the figure's left, cm/s; :mod:`affectmotion.evaluate.movement`) and speed,
-then one generated clip per recorded zone (its centre's valence and arousal) in that movement:
-how many move in the type's direction (forward, back, left, right) and how many lie in the type's
-speed band (the recorded takes' slowest to fastest, widened by 20%); and beside the head's
-frame, the root's travel relative to the shoulder line (:func:`_across`: the head's heading is
-no facing for the sad style, whose hanging head swings by +-100 degrees within a take while
-its shoulders hold within about 10): how many lie within 15 degrees of the recordings' range
-for that type. ``transitions``: walk ->
+(the shoulder line's normal, :mod:`affectmotion.evaluate.movement`: forward, side: + the
+figure's left, cm/s) and speed, then one generated clip per recorded zone (its centre's valence
+and arousal) in that movement: how many move in the type's direction (forward, back, left,
+right: by sectors, :data:`~affectmotion.evaluate.movement.FORWARD_SECTOR_DEG`) and how many lie
+in the type's speed band (the recorded takes' slowest to fastest, widened by 20%); and the
+root's net travel relative to the shoulder line's mean facing (:func:`_across`): how many lie
+within 15 degrees of the recordings' range for that type. ``transitions``: walk ->
 run -> walk and walk -> walk-left -> walk, 4 s each (cuts, the switch blended:
 :mod:`affectmotion.generate.switching`), 4 seeds: the seconds until the 1-s
 moving speed reaches the slowest recorded run (or the side velocity half the recorded side
@@ -49,7 +48,7 @@ import numpy as np
 from affectmotion.affect import zone_centre
 from affectmotion.corpus import load_corpus
 from affectmotion.corpus.movement import MOVEMENT, movement_types, unit_name
-from affectmotion.evaluate.movement import DIRECTION, facing_offset, root_motion
+from affectmotion.evaluate.movement import DIRECTION, facing_offset, root_motion, shoulder_heading
 from affectmotion.generate.export import generation_motions
 from affectmotion.generate.following import generate_switching
 from affectmotion.generate.sampler import generate
@@ -74,11 +73,10 @@ def _recordings(data: str | None) -> tuple[dict, float]:
 def _across(motion, lo: int = 0, hi: int | None = None) -> float:
     """The root's net travel over frames ``lo:hi`` less the shoulder line's facing (circular
     mean), degrees, + the figure's left: walks read about 0, side steps 20-60 (the shoulders
-    turn towards the travel, less than the hips), walk-back about 180."""
+    turn part way towards the travel), walk-back about 180."""
     pos = motion.positions(include_end_sites=True)[lo:hi]
     roles = find_roles(motion.skeleton.point_names(True))
-    line = pos[:, roles["shoulder_l"]] - pos[:, roles["shoulder_r"]]
-    facing = np.angle(np.mean(np.exp(1j * np.arctan2(-line[:, 2], line[:, 0]))))
+    facing = np.angle(np.mean(np.exp(1j * shoulder_heading(motion)[lo:hi])))
     return _wrap_deg(np.degrees(_travel(pos[:, roles["pelvis"]]) - facing))
 
 
@@ -115,7 +113,7 @@ def types(ckpt, args) -> None:
     rec, offset = _recordings(args.data)
     fps = ckpt.fps
     n = int(args.seconds * fps)
-    print(f"facing offset (head heading - travel, forward walks): {np.degrees(offset):.1f} deg")
+    print(f"facing offset (shoulder normal - travel, forward walks): {np.degrees(offset):.1f} deg")
     print(
         "| type | recorded fwd / side / speed (cm/s) | generated fwd / side / speed | "
         "direction | speed band | in band | travel - shoulders (deg): recorded | generated "

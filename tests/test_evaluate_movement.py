@@ -12,8 +12,15 @@ import pytest
 from affectmotion.cli.main import main
 from affectmotion.corpus import load_corpus
 from affectmotion.evaluate import movetypes
+from affectmotion.evaluate.movement import (
+    DIRECTION,
+    facing_offset,
+    root_motion,
+    shoulder_heading,
+)
 from affectmotion.evaluate.movement_scoring import MovementSettings
 from affectmotion.evaluate.protocols import EvaluationSettings
+from affectmotion.mocap.kinematics import heading_of_rotations
 
 
 @pytest.fixture(scope="module")
@@ -21,10 +28,48 @@ def locomotion(data_root):
     return load_corpus("bandai-locomotion", data_root, labelled_only=True)
 
 
+def _spread_deg(psi: np.ndarray, fps: float) -> float:
+    """The range of a heading's 1-s means (degrees)."""
+    w = round(fps)
+    means = [psi[i : i + w].mean() for i in range(0, max(1, len(psi) - w), w // 2)]
+    return float(np.degrees(np.ptp(means)))
+
+
+def test_the_facing_is_the_shoulder_line(locomotion):
+    # the forward walks travel along the shoulders' normal: the calibration is a few degrees
+    walks = [c.motion for c in locomotion if c.labels["movement"] == "walk"]
+    offset = facing_offset(walks)
+    assert abs(np.degrees(offset)) < 5  # measured 1.8
+    # every recorded take moves its type's way in the shoulders' frame (the head's frame read
+    # the sad walk-right as forward)
+    for c in locomotion:
+        r = root_motion(c.motion, offset)
+        assert r.direction == DIRECTION[c.labels["movement"]], (c.name, r)
+    # the sad side step's hanging head turns its heading round (1-s means over 90 degrees
+    # apart), its shoulder line holds
+    sad = next(c.motion for c in locomotion if c.name == "dataset-1_walk-left_sad_001")
+    assert _spread_deg(shoulder_heading(sad), sad.fps) < 20  # measured 12
+    rot, _ = sad.skeleton.world_transforms(sad.values)
+    psi = np.unwrap(heading_of_rotations(rot[:, sad.skeleton.names.index("Head")]))
+    assert _spread_deg(psi, sad.fps) > 90
+
+
+def test_a_mirrored_point_cloud_is_calibrated_on_its_forward_walks(data_root):
+    from affectmotion.mocap.files import read_motion
+
+    walks = [read_motion(f) for f in sorted((data_root / "moda" / "positions").glob(
+        "AV_StraightWalk_*.csv"))[:3]]  # fmt: skip
+    offset = facing_offset(walks)
+    assert abs(abs(np.degrees(offset)) - 180) < 5  # MoDa's left and right are mirrored
+    for m in walks:
+        assert root_motion(m, offset).direction == "forward"
+        assert root_motion(m).direction == "back"  # uncalibrated
+
+
 def test_recogniser_separates_recorded_types_on_held_out_styles(locomotion):
     cv = movetypes.cross_validate_movements(locomotion, by="style")
     assert cv["clips"] == len(locomotion) == 56  # no take is under the 0.6-s window
-    assert cv["accuracy"] >= 0.8  # measured 0.86; chance 1/6
+    assert cv["accuracy"] >= 0.85  # measured 0.91 (0.89 in the head's frame); chance 1/6
     assert cv["recall"]["walk-back"] == 1.0
     assert min(cv["recall"].values()) >= 0.6
     # the confusions are between neighbours: side steps and walks, runs and dashes, walks and runs

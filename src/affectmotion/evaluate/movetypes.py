@@ -4,9 +4,9 @@ on recordings only.
 
 Each 1-s window (hop 0.25 s; a clip between 0.6 and 1 s long is one window) is described by
 the root's mean ground velocity in the frame of where the figure faces
-(:func:`~affectmotion.evaluate.movement.root_motion`: forward, side, m/s) and in the frame of
-where its hips face (in Bandai's side steps the hips turn towards the travel, the head does
-not) and its ground speed, the cadence and stride length of
+(:func:`~affectmotion.evaluate.movement.root_motion`: the shoulder line's normal; forward, side,
+m/s) and in the frame of where its hips face (in Bandai's side steps both turn part way towards
+the travel, the hips mostly further) and its ground speed, the cadence and stride length of
 :mod:`~affectmotion.evaluate.features`, and the shares of frames with no foot on the ground (a
 run's flight) and with both (a walk's double support). On standardised features a multinomial
 logistic regression (L2 penalty, L-BFGS; every type weighted alike) gives each window's type
@@ -16,10 +16,11 @@ probabilities; a clip's type is the argmax of its windows' mean probabilities.
 of one style, i.e. one performance of every type, predicted by a recogniser that never saw that
 style) or leave-one-take-out (every clip by one trained on all the others, its style's other
 types among them: how generated clips of the trained styles are rated), clip-level accuracy,
-per-type recall and the confusion. Measured on the 56 Bandai locomotion takes: 0.89
-leave-one-style-out (0.86 with the pose features too), the misses between neighbours: runs and
-dashes (their speeds overlap across styles) and the slow proud and sad side steps (read as
-walks).
+per-type recall and the confusion. Measured on the 56 Bandai locomotion takes: 0.91
+leave-one-style-out and 0.91 leave-one-take-out, the misses between neighbours: runs and dashes
+(their speeds overlap across styles) and the slow proud side step (read as a walk). With the
+head's heading as the facing it was 0.89 and 0.88 (0.86 leave-one-style-out with the pose
+features too): the sad side step's hanging head turned its heading round within the take.
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def movement_windows(
         b = min(motion.n_frames, a + max(2, round(wf.length / wf.fps * fps)))
         part = motion.slice(min(a, b - 2), b)
         r = root_motion(part, offset)
-        h = root_motion(part, offset, joint="")  # the hip pair's heading
+        h = root_motion(part, offset, facing="hips")
         root = [v * scale for v in (r.forward, r.side, r.speed, h.forward, h.side)]
         d = down[int(s) : int(s) + wf.length]
         rows.append([*root, *gait, float(np.mean(d == 0)), float(np.mean(d == 2))])
@@ -231,10 +232,12 @@ def recorded_windows(
 
 def forward_offset(clips: Sequence[MovementClip]) -> float:
     """The facing offset (:func:`~affectmotion.evaluate.movement.facing_offset`) from the
-    clips of the first forward type they have (walk, run, dash); 0 where there is none."""
+    clips of the first forward type they have (walk, run, dash); 0 where there is none. Point
+    clouds are calibrated too: MoDa's shoulder normal reads 180 degrees off its travel (its
+    left and right are mirrored against Bandai's)."""
     for kind in ("walk", "run", "dash"):
         fw = [c.motion for c in clips if clip_movement(c) == kind]
-        if fw and isinstance(fw[0], Motion):
+        if fw:
             return facing_offset(fw)
     return 0.0
 
