@@ -209,33 +209,69 @@ def transitions(ckpt, args) -> None:
 
 
 def path(ckpt, args) -> None:
+    """The path follower on a figure-8, every recorded zone: distance to the path, and the
+    poses the agent shows (causal smoothing, planted feet, steered) scored like the
+    motion-quality criteria: jerk over the recorded walks of the same zone and foot skating
+    against theirs."""
+    from affectmotion.evaluate import smoothness as S
+    from affectmotion.evaluate.body import to_body
+    from affectmotion.evaluate.metrics import foot_skating
     from affectmotion.generate.agent import Agent
     from affectmotion.generate.steering import PathFollower, figure_eight, path_distance
+    from affectmotion.mocap.positions import PointMotion
 
     fps = ckpt.fps
     pts = figure_eight(args.radius)
     n = int(args.path_seconds * fps)
+    walks = _zone_walks(ckpt, args.data)
     move = f", movement {args.movement}" if args.movement else ""
     print(f"figure-8 of two {args.radius:g} cm circles, {args.path_seconds:g} s per zone{move}")
-    print("| zone | mean distance (cm) | 95th pct | max | laps | mean speed (cm/s) |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print(
+        "| zone | mean distance (cm) | 95th pct | max | laps | mean speed (cm/s) | jerk ratio "
+        "(the zone's recorded walks) | foot skating (recorded) |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for k, zone in enumerate(RECORDED):
         v, a = zone_centre(zone)
         agent = Agent(ckpt, rng=args.seed + k)
+        steps = agent.crowd.steps
         follower = PathFollower(pts, loop=True)
-        xz = []
+        xz, points = [], []
         for _ in range(n):
             pos = xz[-1] if xz else (0.0, 0.0)
             pose = agent.step(v, a, movement=args.movement, target=follower.target(pos))
             xz.append(np.asarray(pose.root_position, np.float64)[[0, 2]])
+            points.append(np.asarray(pose.positions, np.float64))
         xz = np.array(xz)
         d = path_distance(xz, pts)
         speed = np.linalg.norm(np.diff(xz, axis=0), axis=1).mean() * fps
         laps = follower.progress / len(follower.points)
+        shown = PointMotion(steps.point_names, steps.point_parents, np.stack(points), fps)
+        body = to_body(shown, fps)
+        rec = walks.get(zone, [])
+        jerk = S.ratio(S.mean_jerk([body]), S.mean_jerk(rec)) if rec else float("nan")
+        skate = foot_skating(body).ratio
+        rec_skate = np.mean([foot_skating(b).ratio for b in rec]) if rec else float("nan")
         print(
             f"| {zone} | {d.mean():.0f} | {np.percentile(d, 95):.0f} | {d.max():.0f} | "
-            f"{laps:.2f} | {speed:.0f} |"
+            f"{laps:.2f} | {speed:.0f} | {jerk:.2f} | {skate:.3f} ({rec_skate:.3f}) |"
         )
+
+
+def _zone_walks(ckpt, data: str | None) -> dict[str, list]:
+    """The recorded walks of the checkpoint's corpus (bandai-locomotion's walk takes, or the
+    walking corpus for a walking model) as bodies, by zone."""
+    from affectmotion.affect import zone_of
+    from affectmotion.evaluate.body import to_body
+
+    corpus = "bandai-locomotion" if movement_types(ckpt.context) else "bandai-walk"
+    out: dict[str, list] = {}
+    for c in load_corpus(corpus, data):
+        lab = c.labels
+        if lab.get(MOVEMENT, "walk") != "walk" or lab.get("valence") is None:
+            continue
+        out.setdefault(zone_of(lab["valence"], lab["arousal"]), []).append(to_body(c.motion))
+    return out
 
 
 def quality(ckpt, args) -> None:
