@@ -275,27 +275,41 @@ def _zone_walks(ckpt, data: str | None) -> dict[str, list]:
 
 
 def quality(ckpt, args) -> None:
+    """Per type, 2 clips of 8 s per recorded zone: jerk over the type's recordings (zones
+    pooled, and the zone with the highest ratio), the stalled share; then per type and zone the
+    clips' joint speed over the zone's own recorded take of that type (a glide, the root moving
+    while the pose barely does, shows as a low figure)."""
+    from affectmotion.affect import zone_of
     from affectmotion.evaluate import smoothness as S
     from affectmotion.evaluate.body import to_body
 
     clips = load_corpus("bandai-locomotion", args.data)
     print("| type | jerk ratio, zones pooled | highest zone | stalled 1-s windows |")
     print("| --- | --- | --- | --- |")
+    liveness = {}
     for m in movement_types(ckpt.context):
-        rec = [to_body(c.motion) for c in clips if c.labels[MOVEMENT] == m]
-        rj, rs = S.mean_jerk(rec), S.mean_joint_speed(rec)
-        bodies, per = [], []
+        rec = [(to_body(c.motion), c.labels) for c in clips if c.labels[MOVEMENT] == m]
+        rj, rs = S.mean_jerk([b for b, _ in rec]), S.mean_joint_speed([b for b, _ in rec])
+        bodies, per, live = [], [], []
         for k, zone in enumerate(RECORDED):
             v, a = zone_centre(zone)
             gen = generate(ckpt, _schedule(ckpt, v, a, [(0, m)]), 240, count=2, rng=k)
             b = [to_body(x) for x in generation_motions(ckpt, gen)]
             bodies += b
             per.append((S.ratio(S.mean_jerk(b), rj), zone))
+            own = [r for r, lab in rec if zone_of(lab["valence"], lab["arousal"]) == zone]
+            live.append(S.ratio(S.mean_joint_speed(b), S.mean_joint_speed(own)))
+        liveness[m] = live
         hi, zone = max(per)
         print(
             f"| {m} | {S.ratio(S.mean_jerk(bodies), rj):.2f} | {zone} {hi:.2f} | "
             f"{S.stalled_share(bodies, rs):.2f} |"
         )
+    print("\njoint speed over the zone's own recorded take")
+    print("| type | " + " | ".join(RECORDED) + " |")
+    print("| --- |" + " --- |" * len(RECORDED))
+    for m, live in liveness.items():
+        print(f"| {m} | " + " | ".join(f"{x:.2f}" for x in live) + " |")
 
 
 def crowd(ckpt, args) -> None:
