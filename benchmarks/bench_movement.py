@@ -47,12 +47,12 @@ import numpy as np
 
 from affectmotion.affect import zone_centre
 from affectmotion.corpus import load_corpus
-from affectmotion.corpus.movement import MOVEMENT, movement_types, unit_name
+from affectmotion.corpus.movement import MOVEMENT, movement_types
 from affectmotion.evaluate.movement import DIRECTION, facing_offset, root_motion, shoulder_heading
 from affectmotion.generate.export import generation_motions
 from affectmotion.generate.following import generate_switching
 from affectmotion.generate.sampler import generate
-from affectmotion.generate.schedule import Schedule
+from affectmotion.generate.schedule import movement_cuts
 from affectmotion.mocap.roles import find_roles
 from affectmotion.model.checkpoint import load_checkpoint
 from affectmotion.pretrained import resolve_model
@@ -95,20 +95,6 @@ def _band(rec: list) -> tuple[float, float]:
     return min(speeds) * (1 - WIDEN), max(speeds) * (1 + WIDEN)
 
 
-def _schedule(ckpt, valence: float, arousal: float, keys: list[tuple[int, str]]) -> Schedule:
-    types = movement_types(ckpt.context)
-    names = ("valence", "arousal", *(unit_name(m) for m in types))
-    frames, points = [], []
-    for k, (frame, m) in enumerate(keys):
-        row = [valence, arousal, *(float(m == t) for t in types)]
-        if k:  # a cut: the previous type held up to the frame before
-            frames.append(frame - 1)
-            points.append(points[-1])
-        frames.append(frame)
-        points.append(row)
-    return Schedule(np.array(frames), np.array(points), names)
-
-
 def types(ckpt, args) -> None:
     rec, offset = _recordings(args.data)
     fps = ckpt.fps
@@ -127,7 +113,7 @@ def types(ckpt, args) -> None:
         got, across = [], []
         for k, zone in enumerate(RECORDED):
             v, a = zone_centre(zone)
-            gen = generate(ckpt, _schedule(ckpt, v, a, [(0, m)]), n, rng=args.seed + k)
+            gen = generate(ckpt, movement_cuts(ckpt, v, a, [(0, m)]), n, rng=args.seed + k)
             motion = generation_motions(ckpt, gen)[0]
             got.append(root_motion(motion, offset))
             across.append(_across(motion, int(fps)))
@@ -173,7 +159,7 @@ def transitions(ckpt, args) -> None:
             goal, what = 0.5 * float(np.mean([r.side for r in rec[then]])), "side velocity"
         reach, lowest, segs, across, turned = [], [], [], [], []
         for s in range(args.seeds):
-            sched = _schedule(ckpt, v, a, [(0, first), (seg, then), (2 * seg, first)])
+            sched = movement_cuts(ckpt, v, a, [(0, first), (seg, then), (2 * seg, first)])
             gen = generate_switching(ckpt, sched, 3 * seg, rng=args.seed + s)
             m = generation_motions(ckpt, gen)[0]
             sp, sd = _window_stats(m, offset, fps)
@@ -293,7 +279,7 @@ def quality(ckpt, args) -> None:
         bodies, per, live = [], [], []
         for k, zone in enumerate(RECORDED):
             v, a = zone_centre(zone)
-            gen = generate(ckpt, _schedule(ckpt, v, a, [(0, m)]), 240, count=2, rng=k)
+            gen = generate(ckpt, movement_cuts(ckpt, v, a, [(0, m)]), 240, count=2, rng=k)
             b = [to_body(x) for x in generation_motions(ckpt, gen)]
             bodies += b
             per.append((S.ratio(S.mean_jerk(b), rj), zone))

@@ -12,7 +12,7 @@ from affectmotion.corpus.movement import movement_types, unit_name
 from affectmotion.errors import ConfigError
 from affectmotion.generate import Agent, generate
 from affectmotion.generate.agent import Crowd
-from affectmotion.generate.schedule import Schedule
+from affectmotion.generate.schedule import movement_cuts
 from affectmotion.generate.steering import PathFollower, figure_eight, path_distance
 from affectmotion.model.checkpoint import load_checkpoint
 from affectmotion.pretrained import model_path
@@ -25,24 +25,17 @@ def ckpt():
     return load_checkpoint(model_path("bandai-locomotion"))
 
 
-def _schedule(ckpt, v: float, a: float, movement: str) -> Schedule:
-    types = movement_types(ckpt.context)
-    names = ("valence", "arousal", *(unit_name(m) for m in types))
-    row = [v, a, *(float(m == movement) for m in types)]
-    return Schedule(np.array([0]), np.array([row]), names)
-
-
 @pytest.mark.parametrize("movement", ["run", "walk-left"])
 def test_a_type_named_from_the_start_gives_the_frames_of_batch_generation(ckpt, movement) -> None:
     T = 45
-    gen = generate(ckpt, _schedule(ckpt, 0.5, -0.5, movement), T, rng=4, smoothing="causal")
+    sched = movement_cuts(ckpt, 0.5, -0.5, [(0, movement)])
+    gen = generate(ckpt, sched, T, rng=4, smoothing="causal")
     agent = Agent(ckpt, rng=4, feet=False)
     rows = np.stack([agent.step(0.5, -0.5, movement=movement).row for _ in range(T)])
     assert np.array_equal(rows, gen.rows[0])  # bit for bit: no switch, no blend
     crowd = Crowd(ckpt, 2, rng=4, feet=False)  # the same in a crowd, one name for all
     got = np.stack([crowd.step(0.5, -0.5, movement=movement).rows for _ in range(T)], axis=1)
-    gen2 = generate(ckpt, _schedule(ckpt, 0.5, -0.5, movement), T, count=2, rng=4,
-                    smoothing="causal")  # fmt: skip
+    gen2 = generate(ckpt, sched, T, count=2, rng=4, smoothing="causal")
     assert np.array_equal(got, gen2.rows)
 
 

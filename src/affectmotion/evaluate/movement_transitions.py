@@ -9,37 +9,21 @@ freeze shows as about 0), as ``benchmarks/bench_movement.py transitions`` measur
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 
 import numpy as np
 
 from affectmotion.affect import ZONES, zone_centre
-from affectmotion.corpus.movement import movement_types, unit_name
+from affectmotion.corpus.movement import movement_types
 from affectmotion.evaluate.movement import frame_velocity
 from affectmotion.evaluate.movement_scoring import Log, MovementSettings, TypeRecordings
 from affectmotion.generate.export import generation_motions
 from affectmotion.generate.following import generate_switching
-from affectmotion.generate.schedule import Schedule
+from affectmotion.generate.schedule import movement_cuts
 from affectmotion.model.checkpoint import Checkpoint
 
 #: the transitions measured: (first type, second type), each 3 segments first -> second -> first
 TRANSITIONS = (("walk", "run"), ("walk", "walk-left"))
-
-
-def _schedule(checkpoint: Checkpoint, valence: float, arousal: float, keys: Sequence) -> Schedule:
-    """A schedule of movement types cut at the keyframes ``keys`` [(frame, type), ...]."""
-    types = movement_types(checkpoint.context)
-    names = ("valence", "arousal", *(unit_name(m) for m in types))
-    frames: list[int] = []
-    points: list[list[float]] = []
-    for k, (frame, m) in enumerate(keys):
-        row = [valence, arousal, *(float(m == t) for t in types)]
-        if k:  # a cut: the previous type held up to the frame before
-            frames.append(frame - 1)
-            points.append(points[-1])
-        frames.append(frame)
-        points.append(row)
-    return Schedule(np.array(frames), np.array(points), names)
 
 
 def sliding_root(motion, offset: float, fps: float) -> np.ndarray:
@@ -102,7 +86,7 @@ def transition_times(
             log(f"transitions {first} -> {then} -> {first}: {len(zones)} zones x {ms.transitions}")
         for zone in zones:
             v, a = zone_centre(zone)
-            sched = _schedule(checkpoint, v, a, [(0, first), (seg, then), (2 * seg, first)])
+            sched = movement_cuts(checkpoint, v, a, [(0, first), (seg, then), (2 * seg, first)])
             stream_seed = np.random.default_rng([seed, 1000 + k, ZONES.index(zone)])
             gen = generate_switching(
                 checkpoint, sched, 3 * seg, ms.transitions, int(stream_seed.integers(2**31)),

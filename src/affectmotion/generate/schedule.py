@@ -6,6 +6,7 @@ first keyframe and after the last the values are held. Every schedule the toolki
 - :func:`constant`: one state for every frame;
 - :func:`transition`: hold one state for ``hold`` frames, then ramp linearly to another over
   ``frames`` frames, then hold the new state;
+- :func:`movement_cuts`: one state, the movement type cut from one to the next at keyframes;
 - :func:`keyframes` / :func:`read_schedule`: any keyframes, the latter from a CSV file
   ``frame,valence,arousal[,extra...]``; a ``movement`` column names a movement type per keyframe
   (``walk``, ``run``, ...), read as the one-hot ``movement:<type>`` columns
@@ -187,6 +188,24 @@ def keyframes(
 ) -> Schedule:
     """Piecewise-linear through ``(frames[k], points[k])``."""
     return Schedule(np.asarray(frames), np.asarray(points, dtype=np.float64), tuple(names))
+
+
+def movement_cuts(
+    checkpoint: Checkpoint, valence: float, arousal: float, keys: Sequence[tuple[int, str]]
+) -> Schedule:
+    """One state in movement types cut at the keyframes ``keys`` [(frame, type), ...] of a
+    checkpoint with a movement context: each type held up to the frame before the next."""
+    types = movement_types(checkpoint.context)
+    names = ("valence", "arousal", *(unit_name(m) for m in types))
+    frames: list[int] = []
+    points: list[list[float]] = []
+    for k, (frame, m) in enumerate(keys):
+        if k:  # a cut: the previous type held up to the frame before
+            frames.append(frame - 1)
+            points.append(points[-1])
+        frames.append(frame)
+        points.append([valence, arousal, *(float(m == t) for t in types)])
+    return Schedule(np.array(frames), np.array(points), names)
 
 
 def read_schedule(path: str | Path) -> Schedule:
