@@ -24,6 +24,7 @@ from __future__ import annotations
 import functools
 import os
 from collections.abc import Callable
+from types import ModuleType
 
 import numpy as np
 
@@ -33,14 +34,22 @@ DISABLE_VAR = "AFFECTMOTION_NO_NUMBA"
 PAD = 16
 
 
-@functools.cache
-def _compiled() -> Callable | None:
-    """The compiled loop, or None when numba is missing or turned off."""
+def _numba() -> ModuleType | None:
+    """The numba module, or None when it is missing or turned off (:data:`DISABLE_VAR`)."""
     if os.environ.get(DISABLE_VAR, "0") not in ("", "0"):
         return None
     try:
         import numba
     except ImportError:
+        return None
+    return numba
+
+
+@functools.cache
+def _compiled() -> Callable | None:
+    """The compiled loop, or None when numba is missing or turned off."""
+    numba = _numba()
+    if numba is None:
         return None
     fast = {"reassoc", "contract", "nsz"}  # not nnan/ninf: NaN and inf keep their meaning
     return numba.njit(cache=True, nogil=True, fastmath=fast)(_gibbs_loop)
@@ -159,13 +168,8 @@ def _gibbs_loop(v, M, MT, thr, a_hat, b_hat):  # pragma: no cover - compiled by 
 @functools.cache
 def _compiled_update() -> Callable | None:
     """The compiled momentum update, or None when numba is missing or turned off."""
-    if os.environ.get(DISABLE_VAR, "0") not in ("", "0"):
-        return None
-    try:
-        import numba
-    except ImportError:
-        return None
-    return numba.njit(cache=True, nogil=True)(_update_loop)
+    numba = _numba()
+    return None if numba is None else numba.njit(cache=True, nogil=True)(_update_loop)
 
 
 def update_available() -> bool:

@@ -22,7 +22,7 @@ stays the same from frame to frame gets its dynamic biases from one product with
 from __future__ import annotations
 
 import threading
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -74,24 +74,15 @@ class FCRBMKernel:
 
     def _shared_M(self, z: np.ndarray) -> np.ndarray:
         """``M(z)`` (D, H) of one context, C-contiguous (cached)."""
-        key = z.tobytes()
-        M = self._M_cache.get(key)
-        if M is None:
-            if len(self._M_cache) >= 64:
-                self._M_cache.clear()
-            M = (z @ self.Ms.reshape(self.L, -1)).reshape(self.D, self.H)
-            self._M_cache[key] = M
-        return M
+        return _cached(
+            self._M_cache,
+            z.tobytes(),
+            lambda: (z @ self.Ms.reshape(self.L, -1)).reshape(self.D, self.H),
+        )
 
     def _shared_MT(self, z: np.ndarray) -> np.ndarray:
         """``M(z)``'s padded transpose (H, Dp) for the compiled loop (cached)."""
-        key = z.tobytes()
-        MT = self._MT_cache.get(key)
-        if MT is None:
-            if len(self._MT_cache) >= 64:
-                self._MT_cache.clear()
-            MT = self._MT_cache[key] = padded_transpose(self._shared_M(z))
-        return MT
+        return _cached(self._MT_cache, z.tobytes(), lambda: padded_transpose(self._shared_M(z)))
 
     def _shared_past(self, z: np.ndarray) -> np.ndarray | None:
         """``P(z)`` (N*D, D+H) with ``p P(z) = [a_hat - a | b_hat - b]`` for one context, built
@@ -218,6 +209,19 @@ class FCRBMKernel:
         np.matmul((x @ Wh) * yF, Wv.T, out=v)
         v += a_hat
         return v
+
+
+def _cached(
+    cache: dict[bytes, np.ndarray], key: bytes, make: Callable[[], np.ndarray], limit: int = 64
+) -> np.ndarray:
+    """``cache[key]``, made by ``make()`` when absent (the cache emptied once it holds
+    ``limit``)."""
+    value = cache.get(key)
+    if value is None:
+        if len(cache) >= limit:
+            cache.clear()
+        value = cache[key] = make()
+    return value
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
