@@ -13,7 +13,7 @@ from pathlib import Path
 
 from affectmotion.affect import ZONES
 from affectmotion.atomic import atomic_write_text, ensure_dir
-from affectmotion.evaluate.report import CSS, format_value, json_safe
+from affectmotion.evaluate.report import CSS, format_value, json_safe, lookup
 
 #: the per-zone columns of a type's table: (heading, key)
 ZONE_COLUMNS = (
@@ -32,14 +32,6 @@ ZONE_COLUMNS = (
 
 def _f(v: object, digits: int = 2) -> str:
     return format_value(v, digits)
-
-
-def _get(d: object, *path: str) -> object:
-    for p in path:
-        if not isinstance(d, Mapping) or p not in d:
-            return None
-        d = d[p]
-    return d
 
 
 def _named(counts: Mapping[str, int], own: str) -> str:
@@ -66,7 +58,7 @@ def _recogniser_section(report: Mapping) -> list[str]:
         cv = mr.get(key)
         if not cv:
             continue
-        recall = "".join(f"<td>{_f(_get(cv, 'recall', t))}</td>" for t in mr.get("types", []))
+        recall = "".join(f"<td>{_f(lookup(cv, 'recall', t))}</td>" for t in mr.get("types", []))
         parts.append(
             f"<tr><td>{html.escape(str(cv['split']))}</td><td>{cv['clips']}</td>"
             f"<td>{_f(cv['accuracy'])}</td><td>{_f(cv['window_accuracy'])}</td>{recall}"
@@ -83,13 +75,13 @@ def _recogniser_section(report: Mapping) -> list[str]:
             "<th>arousal acc</th><th>arousal balanced</th></tr>"
         )
         for t, d in [("all", ar.get("held_out", {})), *ar.get("by_type", {}).items()]:
-            n = d.get("n_clips", _get(d, "valence", "n"))
+            n = d.get("n_clips", lookup(d, "valence", "n"))
             parts.append(
                 f"<tr><td>{html.escape(t)}</td><td>{_f(n, 0)}</td>"
-                f"<td>{_f(_get(d, 'zone', 'accuracy'))}</td>"
-                f"<td>{_f(_get(d, 'valence', 'accuracy'))}</td>"
-                f"<td>{_f(_get(d, 'arousal', 'accuracy'))}</td>"
-                f"<td>{_f(_get(d, 'arousal', 'balanced_accuracy'))}</td></tr>"
+                f"<td>{_f(lookup(d, 'zone', 'accuracy'))}</td>"
+                f"<td>{_f(lookup(d, 'valence', 'accuracy'))}</td>"
+                f"<td>{_f(lookup(d, 'arousal', 'accuracy'))}</td>"
+                f"<td>{_f(lookup(d, 'arousal', 'balanced_accuracy'))}</td></tr>"
             )
         parts.append("</table>")
     return parts
@@ -113,10 +105,10 @@ def _type_summary_table(types: Mapping[str, Mapping], reference: Mapping | None)
             f"<tr><td>{html.escape(label)}</td><td>{s['n_clips']}</td><td>{s['zones']}</td>"
             f"<td>{_f(s.get('movement_recognised'))}</td>"
             f"<td>{_named(s.get('recognised_as', {}), t)}</td>"
-            f"<td>{_f(_get(a, 'zone', 'accuracy'))}</td>"
-            f"<td>{_f(_get(a, 'valence', 'accuracy'))}</td>"
-            f"<td>{_f(_get(a, 'arousal', 'accuracy'))}</td>"
-            f"<td>{_f(_get(a, 'arousal', 'balanced_accuracy'))}</td>"
+            f"<td>{_f(lookup(a, 'zone', 'accuracy'))}</td>"
+            f"<td>{_f(lookup(a, 'valence', 'accuracy'))}</td>"
+            f"<td>{_f(lookup(a, 'arousal', 'accuracy'))}</td>"
+            f"<td>{_f(lookup(a, 'arousal', 'balanced_accuracy'))}</td>"
             f"<td>{_f(s.get('jerk_ratio'))}</td><td>{_f(s.get('jerk_ratio_max'))}</td>"
             f"<td>{_f(s.get('skating_ratio'))}</td>"
             f"<td>{_f(s.get('skating'), 3)} / {_f(s.get('recorded_skating'), 3)}</td>"
@@ -238,15 +230,15 @@ def write_movement_report(out_dir: str | Path, report: Mapping) -> tuple[Path, P
 def movement_summary_lines(report: Mapping) -> list[str]:
     """What a movement run prints: the recogniser's held-out accuracy, per type the share
     recognised as itself and the affect zone accuracy, the slowest transitions, the warnings."""
-    cv = _get(report, "movement_recogniser", "held_out") or {}
+    cv = lookup(report, "movement_recogniser", "held_out") or {}
     lines = [f"movement recogniser ({cv.get('split', '').split(' (')[0]}): "
              f"clip accuracy {_f(cv.get('accuracy'))}"]  # fmt: skip
     for t, d in report.get("types", {}).items():
         s = d["summary"]
         lines.append(
             f"{t}: recognised as {t} {_f(s.get('movement_recognised'))}, zone "
-            f"{_f(_get(s, 'affect', 'zone', 'accuracy'))}, arousal "
-            f"{_f(_get(s, 'affect', 'arousal', 'accuracy'))}, jerk ratio "
+            f"{_f(lookup(s, 'affect', 'zone', 'accuracy'))}, arousal "
+            f"{_f(lookup(s, 'affect', 'arousal', 'accuracy'))}, jerk ratio "
             f"{_f(s.get('jerk_ratio'))}, skate ratio {_f(s.get('skating_ratio'))}, stalled "
             f"{_f(s.get('stalled_share'))}"
         )
@@ -255,8 +247,8 @@ def movement_summary_lines(report: Mapping) -> list[str]:
         s = ref["summary"]
         lines.append(
             f"default walking model, walk: recognised as walk {_f(s.get('movement_recognised'))}, "
-            f"zone {_f(_get(s, 'affect', 'zone', 'accuracy'))}, arousal "
-            f"{_f(_get(s, 'affect', 'arousal', 'accuracy'))} (the same recognisers)"
+            f"zone {_f(lookup(s, 'affect', 'zone', 'accuracy'))}, arousal "
+            f"{_f(lookup(s, 'affect', 'arousal', 'accuracy'))} (the same recognisers)"
         )
     by: dict[str, list] = {}
     for tr in report.get("transitions", []):

@@ -67,7 +67,7 @@ def recogniser_warnings(held_out: Mapping) -> list[str]:
         if bal < WEAK_BALANCED or rho is None or rho < WEAK_SPEARMAN or weak_levels:
             text = (
                 f"{dim.capitalize()} is weakly recognised on held-out recordings (balanced "
-                f"accuracy {bal:.2f}, Spearman {_fmt(rho, 2)}"
+                f"accuracy {bal:.2f}, Spearman {format_value(rho, 2)}"
             )
             if weak_levels:
                 text += "; recognised: " + ", ".join(weak_levels)
@@ -78,7 +78,7 @@ def recogniser_warnings(held_out: Mapping) -> list[str]:
 
 
 # -- HTML --------------------------------------------------------------------------------------
-_CSS = """
+CSS = """
 body{font-family:system-ui,sans-serif;max-width:1150px;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:13px}
 td,th{border:1px solid #ccc;padding:3px 7px;text-align:right}
@@ -88,7 +88,8 @@ th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}
 """
 
 
-def _fmt(v: object, digits: int = 3) -> str:
+def format_value(v: object, digits: int = 3) -> str:
+    """A table cell: a float to ``digits`` places, '–' for a missing or non-finite value."""
     if v is None:
         return "–"
     if isinstance(v, float):
@@ -101,15 +102,8 @@ def _fmt(v: object, digits: int = 3) -> str:
 
 
 #: the page style and the cell format the movement report shares (evaluate/movement_report.py)
-CSS = _CSS
-
-
-def format_value(v: object, digits: int = 3) -> str:
-    """A table cell: a float to ``digits`` places, '–' for a missing or non-finite value."""
-    return _fmt(v, digits)
-
-
-def _get(d: Mapping, *path: str) -> object:
+def lookup(d: object, *path: str) -> object:
+    """``d[path[0]][path[1]]...`` of nested mappings, None where a key is missing."""
     for p in path:
         if not isinstance(d, Mapping) or p not in d:
             return None
@@ -162,7 +156,7 @@ def _summary_table(sets: Sequence[Mapping]) -> str:
     head = "".join(f"<th>{html.escape(c)}</th>" for c, _ in SUMMARY_COLUMNS)
     rows = []
     for s in sets:
-        cells = "".join(f"<td>{_fmt(_get(s, *path))}</td>" for _, path in SUMMARY_COLUMNS)
+        cells = "".join(f"<td>{format_value(lookup(s, *path))}</td>" for _, path in SUMMARY_COLUMNS)
         rows.append(f"<tr><td>{html.escape(str(s['name']))}</td>{cells}</tr>")
     return f"<table><tr><th>set</th>{head}</tr>{''.join(rows)}</table>"
 
@@ -180,11 +174,11 @@ def _zone_table(s: Mapping) -> str:
         e = per[zone]
         cells = []
         for c, path in ZONE_COLUMNS:
-            v = _get(e, *path)
+            v = lookup(e, *path)
             if c == "valence" and isinstance(v, list):
-                cells.append(f"<td>{_fmt(v[0], 2)}, {_fmt(v[1], 2)}</td>")
+                cells.append(f"<td>{format_value(v[0], 2)}, {format_value(v[1], 2)}</td>")
             else:
-                cells.append(f"<td>{_fmt(v)}</td>")
+                cells.append(f"<td>{format_value(v)}</td>")
         rows.append(f"<tr><td>{zone}</td>{''.join(cells)}</tr>")
     return f"<table><tr><th>zone</th>{head}</tr>{''.join(rows)}</table>"
 
@@ -197,9 +191,11 @@ def _transition_table(transitions: Sequence[Mapping]) -> str:
         for dim, r in (tr.get("response") or {}).items():
             rows.append(
                 f"<tr><td>{html.escape(str(tr['name']))}</td><td>{dim}</td>"
-                f"<td>{_fmt(r.get('commanded'), 2)}</td><td>{_fmt(r.get('initial'), 2)}</td>"
-                f"<td>{_fmt(r.get('final'), 2)}</td><td>{_fmt(r.get('lag'), 2)}</td>"
-                f"<td>{_fmt(r.get('settling'), 2)}</td><td>{_fmt(r.get('overshoot'), 2)}</td></tr>"
+                + "".join(
+                    f"<td>{format_value(r.get(k), 2)}</td>"
+                    for k in ("commanded", "initial", "final", "lag", "settling", "overshoot")
+                )
+                + "</tr>"
             )
     return (
         "<table><tr><th>transition</th><th>dimension</th><th>commanded step</th>"
@@ -215,7 +211,7 @@ def render_html(report: Mapping, plots: Mapping[str, str | None]) -> str:
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'>",
         f"<title>affectmotion evaluation: {html.escape(str(meta.get('title', '')))}</title>",
-        f"<style>{_CSS}</style></head><body>",
+        f"<style>{CSS}</style></head><body>",
         f"<h1>Evaluation: {html.escape(str(meta.get('title', '')))}</h1>",
         "<p class='note'>" + " · ".join(
             f"{html.escape(str(k))}: {html.escape(str(v))}"
@@ -239,16 +235,18 @@ def render_html(report: Mapping, plots: Mapping[str, str | None]) -> str:
         )
         for dim in ("valence", "arousal"):
             d = ho.get(dim, {})
-            rec_cells = "".join(f"<td>{_fmt(_get(d, 'recall', lev))}</td>" for lev in LEVEL_LABELS)
+            rec_cells = "".join(
+                f"<td>{format_value(lookup(d, 'recall', lev))}</td>" for lev in LEVEL_LABELS
+            )
             parts.append(
-                f"<tr><td>{dim}</td><td>{_fmt(d.get('accuracy'))}</td>"
-                f"<td>{_fmt(d.get('balanced_accuracy'))}</td><td>{_fmt(d.get('chance'))}</td>"
-                f"<td>{_fmt(d.get('spearman'))}</td><td>{_fmt(d.get('mae'))}</td>{rec_cells}</tr>"
+                f"<tr><td>{dim}</td><td>{format_value(d.get('accuracy'))}</td>"
+                f"<td>{format_value(d.get('balanced_accuracy'))}</td><td>{format_value(d.get('chance'))}</td>"
+                f"<td>{format_value(d.get('spearman'))}</td><td>{format_value(d.get('mae'))}</td>{rec_cells}</tr>"
             )
         parts.append(
-            f"<tr><td>zone</td><td>{_fmt(_get(ho, 'zone', 'accuracy'))}</td><td></td>"
-            f"<td>{_fmt(_get(ho, 'zone', 'chance'))}</td><td></td><td></td><td></td><td></td>"
-            "<td></td></tr></table>"
+            f"<tr><td>zone</td><td>{format_value(lookup(ho, 'zone', 'accuracy'))}</td><td></td>"
+            f"<td>{format_value(lookup(ho, 'zone', 'chance'))}</td>"
+            "<td></td><td></td><td></td><td></td><td></td></tr></table>"
         )
     parts.append("<h2>Summary</h2>")
     parts.append(
