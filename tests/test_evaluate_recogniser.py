@@ -10,7 +10,7 @@ from affectmotion.corpus import load_corpus
 from affectmotion.errors import CheckpointError, ConfigError
 from affectmotion.evaluate.recogniser import (
     AffectRecogniser,
-    _logistic,
+    fit_logistic,
     group_folds,
     held_out,
     train_recogniser,
@@ -115,7 +115,7 @@ def test_logistic_separates_and_never_predicts_an_absent_class():
     rng = np.random.default_rng(2)
     x = np.concatenate([rng.normal(-3, 1, (40, 2)), rng.normal(3, 1, (40, 2))])
     labels = np.array([0] * 40 + [2] * 40)  # class 1 absent
-    coef, b = _logistic(x, labels, np.ones(80), 1e-3)
+    coef, b = fit_logistic(x, labels, np.ones(80), 1e-3)
     pred = np.argmax(x @ coef + b, axis=1)
     assert np.mean(pred == labels) > 0.97
     assert not np.any(pred == 1)

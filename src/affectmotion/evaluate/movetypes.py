@@ -30,13 +30,13 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.optimize import minimize
 
 from affectmotion.corpus.movement import corpus_movements
 from affectmotion.errors import ConfigError
 from affectmotion.evaluate.body import UNIT_SCALES, Body, to_body
 from affectmotion.evaluate.features import FEATURE_NAMES, window_features
 from affectmotion.evaluate.movement import facing_offset, root_motion
+from affectmotion.evaluate.recogniser import fit_logistic, softmax
 from affectmotion.mocap.contacts import detect_contacts
 from affectmotion.mocap.positions import PointMotion
 from affectmotion.mocap.skeleton import Motion
@@ -100,36 +100,6 @@ def movement_windows(
     return np.asarray(rows, dtype=np.float64)
 
 
-def _softmax(z: np.ndarray) -> np.ndarray:
-    z = z - z.max(axis=1, keepdims=True)
-    e = np.exp(z)
-    return e / e.sum(axis=1, keepdims=True)
-
-
-def _fit_logistic(
-    x: np.ndarray, y: np.ndarray, w: np.ndarray, n_classes: int, lam: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted multinomial logistic regression (penalty ``lam |W|^2 / 2``, weights summing to
-    1): ``(coef (K, C), intercept (C,))``."""
-    n, k = x.shape
-    onehot = np.zeros((n, n_classes))
-    onehot[np.arange(n), y] = 1.0
-    sw = w / w.sum()
-
-    def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
-        coef, b = theta[: k * n_classes].reshape(k, n_classes), theta[k * n_classes :]
-        z = x @ coef + b
-        z = z - z.max(axis=1, keepdims=True)
-        logp = z - np.log(np.exp(z).sum(axis=1, keepdims=True))
-        f = -float(np.sum(sw[:, None] * onehot * logp)) + 0.5 * lam * float(np.sum(coef**2))
-        g = (np.exp(logp) - onehot) * sw[:, None]
-        return f, np.concatenate([(x.T @ g + lam * coef).ravel(), g.sum(axis=0)])
-
-    theta0 = np.zeros(k * n_classes + n_classes)
-    res = minimize(loss, theta0, jac=True, method="L-BFGS-B", options={"maxiter": 1000})
-    return res.x[: k * n_classes].reshape(k, n_classes), res.x[k * n_classes :]
-
-
 @dataclass
 class MovementRecogniser:
     """Standardised movement features -> type probabilities (multinomial logistic regression).
@@ -176,7 +146,7 @@ class MovementRecogniser:
         w = 1.0 / counts[y]
         self.mean_ = x.mean(axis=0)
         self.scale_ = np.maximum(x.std(axis=0), 1e-8 * (1 + np.abs(self.mean_)))
-        coef, b = _fit_logistic(self._standardise(x), y, w, len(self.types), self.lam)
+        coef, b = fit_logistic(self._standardise(x), y, w, self.lam, len(self.types), maxiter=1000)
         absent = counts == 0  # a type without windows is never predicted
         b[absent] = -1e3
         self.coef_, self.intercept_ = coef, b
@@ -187,7 +157,7 @@ class MovementRecogniser:
         """``(N, C)`` type probabilities per window."""
         if self.coef_ is None or self.intercept_ is None:
             raise RuntimeError("the movement recogniser is not fitted")
-        return _softmax(self._standardise(x) @ self.coef_ + self.intercept_)
+        return softmax(self._standardise(x) @ self.coef_ + self.intercept_)
 
     def rate_windows(self, x: np.ndarray) -> tuple[str, np.ndarray]:
         """A clip's type from its windows ``x``: (the type, its mean probabilities (C,))."""

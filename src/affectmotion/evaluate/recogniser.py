@@ -64,14 +64,20 @@ def _ridge(x: np.ndarray, y: np.ndarray, w: np.ndarray, alpha: float) -> tuple[n
     return coef, ym - float(xm @ coef)
 
 
-def _softmax(z: np.ndarray) -> np.ndarray:
+def softmax(z: np.ndarray) -> np.ndarray:
+    """Row-wise softmax of logits ``(n, C)``."""
     z = z - z.max(axis=1, keepdims=True)
     e = np.exp(z)
     return e / e.sum(axis=1, keepdims=True)
 
 
-def _logistic(
-    x: np.ndarray, labels: np.ndarray, w: np.ndarray, lam: float, n_classes: int = 3
+def fit_logistic(
+    x: np.ndarray,
+    labels: np.ndarray,
+    w: np.ndarray,
+    lam: float,
+    n_classes: int = 3,
+    maxiter: int = 500,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Weighted multinomial logistic regression, L2 penalty ``lam * |W|^2 / 2`` (per unit weight).
 
@@ -100,7 +106,9 @@ def _logistic(
         gw = x.T @ g + lam * wmat
         return f, np.concatenate([gw.ravel(), g.sum(axis=0)])
 
-    res = minimize(loss, np.zeros(k * c + c), jac=True, method="L-BFGS-B", options={"maxiter": 500})
+    res = minimize(
+        loss, np.zeros(k * c + c), jac=True, method="L-BFGS-B", options={"maxiter": maxiter}
+    )
     coef = np.zeros((k, n_classes))
     intercept = np.full(n_classes, -1e3)
     coef[:, cls] = res.x[: k * c].reshape(k, c)
@@ -219,7 +227,8 @@ class AffectRecogniser:
         for d in range(n_dim):
             alpha, lam = float(self.alpha), float(self.lam)
             self.coef_[:, d], self.intercept_[d] = _ridge(xs, y[:, d], w, alpha)
-            self.level_coef_[d], self.level_intercept_[d] = _logistic(xs, levels[:, d] + 1, w, lam)
+            coef, intercept = fit_logistic(xs, levels[:, d] + 1, w, lam)
+            self.level_coef_[d], self.level_intercept_[d] = coef, intercept
             self.alpha_[d], self.lam_[d] = alpha, lam
             self.classes_seen_[d, np.unique(levels[:, d]) + 1] = True
         self.n_train_ = len(x)
@@ -235,7 +244,7 @@ class AffectRecogniser:
         xs = self._standardise(x)
         return np.stack(
             [
-                _softmax(xs @ self.level_coef_[d] + self.level_intercept_[d])
+                softmax(xs @ self.level_coef_[d] + self.level_intercept_[d])
                 for d in range(len(self.dimensions))
             ],
             axis=1,
